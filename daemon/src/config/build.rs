@@ -1,0 +1,126 @@
+//! Turns a validated configuration into the controller and the simulated plant of a finger.
+
+use serde::Deserialize;
+
+use super::{Config, FingerConfig, PlantConfig};
+use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
+use crate::control::finger_controller::{FingerController, PressureLaw};
+use crate::control::hysteresis::Hysteresis;
+use crate::control::reference::{ReferenceShaper, ShaperParams};
+use crate::control::valve_realiser::ValveRealiser;
+use crate::model::angle_map::AngleMap;
+use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
+use crate::model::finger::FingerDynamics;
+use crate::model::sensor::SensorModel;
+use crate::model::valve_flow::{IsoValve, ValvePair};
+use crate::sim::plant::FingerPlantParams;
+use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
+
+/// Which pressure law runs a finger.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// Adaptive sliding mode with an extended state observer.
+    AsmcEso,
+    /// The hysteresis baseline of open-source pneumatic boards.
+    Hysteresis,
+}
+
+impl Config {
+    /// Control period, s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.control_loop.rate_hz
+    }
+}
+
+impl FingerConfig {
+    /// The finger's calibrated angle map (validated with the configuration).
+    pub fn angle_map(&self) -> AngleMap {
+        let c = &self.calibration;
+        AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa).expect("calibration validated with the configuration")
+    }
+
+    /// The controller of this finger for a loop period, a law and a supply pressure (kPa gauge).
+    pub fn controller(&self, period_s: f64, law: ControllerKind, supply_kpa: f64) -> FingerController {
+        let m = &self.model;
+        let g = &self.controller;
+        let valve = IsoValve { conductance: m.valve_conductance, critical_ratio: m.valve_critical_ratio };
+        let valves = ValvePair {
+            inlet: valve,
+            outlet: valve,
+            supply_pa: kpa_to_pa(supply_kpa),
+            temperature_k: m.gas_temperature_k,
+        };
+        let b_hat = m.polytropic_k * AIR_GAS_CONSTANT * m.gas_temperature_k / ml_to_m3(m.volume_ml);
+        let finger =
+            FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * m.natural_hz, damping: m.damping };
+        let max_pressure_pa = kpa_to_pa(self.limits.max_pressure_kpa.min(supply_kpa));
+        let shaper_params = ShaperParams { flow_margin: g.flow_margin, max_pressure_pa };
+        let shaper = ReferenceShaper::new(self.angle_map(), finger, valves, b_hat, shaper_params, period_s);
+        let periods = |ms: f64| (ms * 1e-3 / period_s).round() as usize;
+        let pressure_law = match law {
+            ControllerKind::AsmcEso => {
+                let gains = AsmcEsoGains {
+                    observer_bandwidth: g.observer_bandwidth_rad_s,
+                    beta1: g.beta1,
+                    beta2: g.beta2,
+                    sliding_gain: g.sliding_gain_per_s,
+                    adaptation_gain: g.adaptation_gain,
+                    adaptation_leakage: g.adaptation_leakage_per_s,
+                    robust_gain_max: kpa_to_pa(g.robust_gain_max_kpa_per_s),
+                    hold_band_pulses: g.hold_band_pulses,
+                    close_periods: g.close_periods,
+                    min_on_s: m.valve_min_on_ms * 1e-3,
+                };
+                PressureLaw::AsmcEso(Box::new(AsmcEso::new(gains, valves, b_hat, period_s, periods(m.valve_delay_ms))))
+            }
+            ControllerKind::Hysteresis => {
+                PressureLaw::Hysteresis(Hysteresis { band_pa: kpa_to_pa(g.hysteresis_band_kpa) })
+            }
+        };
+        let realiser = ValveRealiser::new(periods(m.valve_min_on_ms) as u32);
+        FingerController::new(self.angle_map(), shaper, pressure_law, realiser, kpa_to_pa(self.limits.max_pressure_kpa))
+    }
+}
+
+impl PlantConfig {
+    /// The physical truth of a simulated finger: this rig's physics with the finger's calibration.
+    pub fn finger_params(&self, finger: &FingerConfig, supply_kpa: f64) -> FingerPlantParams {
+        let chamber_area = std::f64::consts::PI * mm_to_m(self.chamber_diameter_mm / 2.0).powi(2);
+        let body_area = std::f64::consts::PI * mm_to_m(self.body_diameter_mm / 2.0).powi(2) - chamber_area;
+        let geometry = ChamberGeometry {
+            dead_volume: ml_to_m3(self.dead_volume_ml),
+            chamber_area,
+            chamber_length: mm_to_m(self.chamber_length_mm),
+            body_area,
+            young_modulus: mpa_to_pa(self.young_modulus_mpa),
+        };
+        let gas = Gas {
+            polytropic_k: self.polytropic_k,
+            gas_constant: AIR_GAS_CONSTANT,
+            temperature_k: self.gas_temperature_k,
+        };
+        let valve = IsoValve { conductance: self.valve_conductance, critical_ratio: self.valve_critical_ratio };
+        FingerPlantParams {
+            chamber: Chamber { geometry, gas },
+            valves: ValvePair {
+                inlet: valve,
+                outlet: valve,
+                supply_pa: kpa_to_pa(supply_kpa),
+                temperature_k: self.gas_temperature_k,
+            },
+            valve_delay_s: self.valve_delay_ms * 1e-3,
+            valve_min_on_s: self.valve_min_on_ms * 1e-3,
+            dynamics: FingerDynamics {
+                natural_frequency: 2.0 * std::f64::consts::PI * self.finger_natural_hz,
+                damping: self.finger_damping,
+            },
+            map: finger.angle_map(),
+            sensor: SensorModel {
+                bits: self.sensor_bits,
+                full_scale_pa: kpa_to_pa(self.sensor_full_scale_kpa),
+                noise_std_pa: kpa_to_pa(self.sensor_noise_kpa),
+            },
+        }
+    }
+}

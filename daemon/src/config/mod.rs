@@ -1,0 +1,232 @@
+//! The configuration file: its schema (every key documented in `config/README.md`), parsing with
+//! unknown keys refused, and validation that names the offending key and its line.
+
+mod build;
+mod validate;
+
+use serde::Deserialize;
+
+use crate::toml_input::{InputError, Source, read_file};
+
+pub use build::ControllerKind;
+
+/// A whole configuration.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    #[serde(default, rename = "loop")]
+    pub control_loop: LoopConfig,
+    #[serde(default)]
+    pub supply: SupplyConfig,
+    #[serde(default)]
+    pub plant: PlantConfig,
+    #[serde(default, rename = "finger")]
+    pub fingers: Vec<FingerConfig>,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoopConfig {
+    pub rate_hz: f64,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        Self { rate_hz: 5000.0 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupplyConfig {
+    pub pressure_kpa: f64,
+}
+
+impl Default for SupplyConfig {
+    fn default() -> Self {
+        Self { pressure_kpa: 380.0 }
+    }
+}
+
+/// The physics of the simulated rig (used by the simulated backend only).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    pub step_us: f64,
+    pub valve_conductance: f64,
+    pub valve_critical_ratio: f64,
+    pub valve_delay_ms: f64,
+    pub valve_min_on_ms: f64,
+    pub dead_volume_ml: f64,
+    pub chamber_length_mm: f64,
+    pub chamber_diameter_mm: f64,
+    pub body_diameter_mm: f64,
+    pub young_modulus_mpa: f64,
+    pub polytropic_k: f64,
+    pub gas_temperature_k: f64,
+    pub finger_natural_hz: f64,
+    pub finger_damping: f64,
+    pub sensor_bits: u32,
+    pub sensor_full_scale_kpa: f64,
+    pub sensor_noise_kpa: f64,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        Self {
+            step_us: 20.0,
+            valve_conductance: 1e-10,
+            valve_critical_ratio: 0.3,
+            valve_delay_ms: 1.0,
+            valve_min_on_ms: 1.0,
+            dead_volume_ml: 2.0,
+            chamber_length_mm: 70.0,
+            chamber_diameter_mm: 6.0,
+            body_diameter_mm: 32.0,
+            young_modulus_mpa: 0.6,
+            polytropic_k: 1.4,
+            gas_temperature_k: 297.0,
+            finger_natural_hz: 12.0,
+            finger_damping: 0.4,
+            sensor_bits: 12,
+            sensor_full_scale_kpa: 1000.0,
+            sensor_noise_kpa: 0.3,
+        }
+    }
+}
+
+/// One finger: its name, calibration, limits, what the controller knows of it, and the gains.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FingerConfig {
+    pub name: String,
+    #[serde(default)]
+    pub calibration: CalibrationConfig,
+    #[serde(default)]
+    pub limits: LimitsConfig,
+    #[serde(default)]
+    pub model: ModelConfig,
+    #[serde(default)]
+    pub controller: ControllerConfig,
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationConfig {
+    pub mu1: f64,
+    pub mu2: f64,
+    pub dead_zone_mpa: f64,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        Self { mu1: 1176.96, mu2: 1.61, dead_zone_mpa: 0.05 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+    pub max_pressure_kpa: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        Self { min_angle_deg: 0.0, max_angle_deg: 90.0, max_pressure_kpa: 300.0 }
+    }
+}
+
+/// The controller's model of the finger's valves, chamber and bending.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelConfig {
+    pub valve_conductance: f64,
+    pub valve_critical_ratio: f64,
+    pub valve_delay_ms: f64,
+    pub valve_min_on_ms: f64,
+    pub volume_ml: f64,
+    pub polytropic_k: f64,
+    pub gas_temperature_k: f64,
+    pub natural_hz: f64,
+    pub damping: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            valve_conductance: 1e-10,
+            valve_critical_ratio: 0.3,
+            valve_delay_ms: 1.0,
+            valve_min_on_ms: 1.0,
+            volume_ml: 3.98,
+            polytropic_k: 1.4,
+            gas_temperature_k: 297.0,
+            natural_hz: 12.0,
+            damping: 0.4,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub law: ControllerKind,
+    pub observer_bandwidth_rad_s: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub sliding_gain_per_s: f64,
+    pub adaptation_gain: f64,
+    pub adaptation_leakage_per_s: f64,
+    pub robust_gain_max_kpa_per_s: f64,
+    pub hold_band_pulses: f64,
+    pub close_periods: f64,
+    pub flow_margin: f64,
+    pub hysteresis_band_kpa: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            law: ControllerKind::AsmcEso,
+            observer_bandwidth_rad_s: 300.0,
+            beta1: 2.0,
+            beta2: 1.0,
+            sliding_gain_per_s: 2000.0,
+            adaptation_gain: 1e3,
+            adaptation_leakage_per_s: 2.0,
+            robust_gain_max_kpa_per_s: 85.0,
+            hold_band_pulses: 0.3,
+            close_periods: 1.0,
+            flow_margin: 0.85,
+            hysteresis_band_kpa: 1.0,
+        }
+    }
+}
+
+impl Config {
+    /// Parses and validates a configuration; `source_name` names it in errors (a file path).
+    pub fn parse(text: &str, source_name: &str) -> Result<Self, InputError> {
+        let source = Source::new(text, source_name);
+        let config: Config = source.parse()?;
+        config.validate().map_err(|(key, message)| source.error_at(key, message))?;
+        Ok(config)
+    }
+
+    /// Reads, parses and validates a configuration file.
+    pub fn load(path: &std::path::Path) -> Result<Self, InputError> {
+        Self::parse(&read_file(path)?, &path.display().to_string())
+    }
+
+    /// The finger of that name, or the first one.
+    pub fn finger(&self, name: Option<&str>) -> Result<&FingerConfig, String> {
+        match name {
+            None => self.fingers.first().ok_or_else(|| "the configuration has no [[finger]]".to_owned()),
+            Some(name) => self.fingers.iter().find(|f| f.name == name).ok_or_else(|| {
+                let names: Vec<&str> = self.fingers.iter().map(|f| f.name.as_str()).collect();
+                format!("no finger named {name:?}; the configuration has {names:?}")
+            }),
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! Semantic checks of a parsed configuration. Each failure names the key path and what is wrong.
+
+use super::{Config, FingerConfig};
+use crate::control::asmc_eso::MAX_DELAY_PERIODS;
+use crate::model::angle_map::AngleMap;
+
+type Failure = (String, String);
+
+fn positive(key: String, value: f64) -> Result<(), Failure> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err((key, format!("must be a finite number > 0, got {value}")))
+    }
+}
+
+fn non_negative(key: String, value: f64) -> Result<(), Failure> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err((key, format!("must be a finite number ≥ 0, got {value}")))
+    }
+}
+
+fn within(key: String, value: f64, low: f64, high: f64) -> Result<(), Failure> {
+    if value.is_finite() && value >= low && value <= high {
+        Ok(())
+    } else {
+        Err((key, format!("must lie in [{low}, {high}], got {value}")))
+    }
+}
+
+impl Config {
+    pub(super) fn validate(&self) -> Result<(), Failure> {
+        let rate = self.control_loop.rate_hz;
+        within("loop.rate_hz".into(), rate, 100.0, 50_000.0)?;
+        positive("supply.pressure_kpa".into(), self.supply.pressure_kpa)?;
+        let p = &self.plant;
+        within("plant.step_us".into(), p.step_us, 0.1, 1e6 / rate)?;
+        positive("plant.valve_conductance".into(), p.valve_conductance)?;
+        within("plant.valve_critical_ratio".into(), p.valve_critical_ratio, 0.0, 0.99)?;
+        non_negative("plant.valve_delay_ms".into(), p.valve_delay_ms)?;
+        non_negative("plant.valve_min_on_ms".into(), p.valve_min_on_ms)?;
+        non_negative("plant.dead_volume_ml".into(), p.dead_volume_ml)?;
+        positive("plant.chamber_length_mm".into(), p.chamber_length_mm)?;
+        positive("plant.chamber_diameter_mm".into(), p.chamber_diameter_mm)?;
+        positive("plant.body_diameter_mm".into(), p.body_diameter_mm)?;
+        if p.body_diameter_mm <= p.chamber_diameter_mm {
+            return Err(("plant.body_diameter_mm".into(), "must exceed plant.chamber_diameter_mm".into()));
+        }
+        positive("plant.young_modulus_mpa".into(), p.young_modulus_mpa)?;
+        within("plant.polytropic_k".into(), p.polytropic_k, 1.0, 1.67)?;
+        positive("plant.gas_temperature_k".into(), p.gas_temperature_k)?;
+        positive("plant.finger_natural_hz".into(), p.finger_natural_hz)?;
+        positive("plant.finger_damping".into(), p.finger_damping)?;
+        if !(4..=24).contains(&p.sensor_bits) {
+            return Err(("plant.sensor_bits".into(), format!("must lie in [4, 24], got {}", p.sensor_bits)));
+        }
+        positive("plant.sensor_full_scale_kpa".into(), p.sensor_full_scale_kpa)?;
+        non_negative("plant.sensor_noise_kpa".into(), p.sensor_noise_kpa)?;
+        if self.fingers.is_empty() {
+            return Err(("finger".into(), "at least one [[finger]] is needed".into()));
+        }
+        for (i, finger) in self.fingers.iter().enumerate() {
+            if let Some(j) = self.fingers[..i].iter().position(|f| f.name == finger.name) {
+                return Err((
+                    format!("finger[{i}].name"),
+                    format!("{:?} is already the name of finger[{j}]", finger.name),
+                ));
+            }
+            finger.validate(&format!("finger[{i}]"), self)?;
+        }
+        Ok(())
+    }
+}
+
+impl FingerConfig {
+    fn validate(&self, at: &str, config: &Config) -> Result<(), Failure> {
+        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            return Err((
+                format!("{at}.name"),
+                format!("must be non-empty ASCII letters, digits, '_' or '-', got {:?}", self.name),
+            ));
+        }
+        let c = &self.calibration;
+        let map = AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa)
+            .map_err(|e| (format!("{at}.calibration"), e.to_string()))?;
+        let l = &self.limits;
+        within(format!("{at}.limits.min_angle_deg"), l.min_angle_deg, 0.0, 360.0)?;
+        within(format!("{at}.limits.max_angle_deg"), l.max_angle_deg, l.min_angle_deg, 360.0)?;
+        positive(format!("{at}.limits.max_pressure_kpa"), l.max_pressure_kpa)?;
+        let supply = config.supply.pressure_kpa;
+        let reachable_kpa = l.max_pressure_kpa.min(supply);
+        let top_deg = map.angle(reachable_kpa * 1e3).to_degrees();
+        if l.max_angle_deg > top_deg {
+            return Err((
+                format!("{at}.limits.max_angle_deg"),
+                format!(
+                    "{} deg needs more than {reachable_kpa} kPa (the lower of max_pressure_kpa and the supply); the calibration reaches {top_deg:.1} deg there",
+                    l.max_angle_deg
+                ),
+            ));
+        }
+        let m = &self.model;
+        positive(format!("{at}.model.valve_conductance"), m.valve_conductance)?;
+        within(format!("{at}.model.valve_critical_ratio"), m.valve_critical_ratio, 0.0, 0.99)?;
+        let period_ms = 1e3 / config.control_loop.rate_hz;
+        within(format!("{at}.model.valve_delay_ms"), m.valve_delay_ms, 0.0, MAX_DELAY_PERIODS as f64 * period_ms)?;
+        within(format!("{at}.model.valve_min_on_ms"), m.valve_min_on_ms, 0.0, 1000.0)?;
+        positive(format!("{at}.model.volume_ml"), m.volume_ml)?;
+        within(format!("{at}.model.polytropic_k"), m.polytropic_k, 1.0, 1.67)?;
+        positive(format!("{at}.model.gas_temperature_k"), m.gas_temperature_k)?;
+        positive(format!("{at}.model.natural_hz"), m.natural_hz)?;
+        positive(format!("{at}.model.damping"), m.damping)?;
+        let g = &self.controller;
+        let nyquist_rad_s = std::f64::consts::PI * config.control_loop.rate_hz;
+        within(
+            format!("{at}.controller.observer_bandwidth_rad_s"),
+            g.observer_bandwidth_rad_s,
+            1.0,
+            0.5 * nyquist_rad_s,
+        )?;
+        positive(format!("{at}.controller.beta1"), g.beta1)?;
+        positive(format!("{at}.controller.beta2"), g.beta2)?;
+        positive(format!("{at}.controller.sliding_gain_per_s"), g.sliding_gain_per_s)?;
+        non_negative(format!("{at}.controller.adaptation_gain"), g.adaptation_gain)?;
+        non_negative(format!("{at}.controller.adaptation_leakage_per_s"), g.adaptation_leakage_per_s)?;
+        non_negative(format!("{at}.controller.robust_gain_max_kpa_per_s"), g.robust_gain_max_kpa_per_s)?;
+        within(format!("{at}.controller.hold_band_pulses"), g.hold_band_pulses, 0.0, 10.0)?;
+        within(format!("{at}.controller.close_periods"), g.close_periods, 0.0, 100.0)?;
+        within(format!("{at}.controller.flow_margin"), g.flow_margin, 0.05, 1.0)?;
+        positive(format!("{at}.controller.hysteresis_band_kpa"), g.hysteresis_band_kpa)?;
+        Ok(())
+    }
+}

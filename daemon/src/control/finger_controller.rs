@@ -1,0 +1,109 @@
+//! The whole controller of one finger: reference shaping, the pressure law (ASMC-ESO or the
+//! hysteresis baseline), valve realisation, and the safety overrides that no law can bypass: a
+//! measurement that is not a finite number, or a pressure above the finger's limit, vents the finger.
+
+use crate::control::asmc_eso::{AsmcEso, AsmcEsoState};
+use crate::control::hysteresis::Hysteresis;
+use crate::control::reference::{Reference, ReferenceShaper};
+use crate::control::valve_command::ValveCommand;
+use crate::control::valve_realiser::ValveRealiser;
+use crate::model::angle_map::AngleMap;
+
+/// The pressure law of a finger.
+#[derive(Clone, Debug)]
+pub enum PressureLaw {
+    AsmcEso(Box<AsmcEso>),
+    Hysteresis(Hysteresis),
+}
+
+/// Why the safety override acted in a period.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Override {
+    #[default]
+    None,
+    /// The measurement was NaN or infinite.
+    InvalidMeasurement,
+    /// The measured pressure exceeded the finger's limit.
+    OverPressure,
+}
+
+/// What one control period produced.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct ControlOutput {
+    pub command: ValveCommand,
+    pub reference: Reference,
+    /// The angle the controller believes the finger has, θ(p̂), rad.
+    pub estimated_angle: f64,
+    /// Observer and adaptation state (zero for the hysteresis law).
+    pub law: AsmcEsoState,
+    pub safety: Override,
+}
+
+#[derive(Clone, Debug)]
+pub struct FingerController {
+    map: AngleMap,
+    shaper: ReferenceShaper,
+    law: PressureLaw,
+    realiser: ValveRealiser,
+    pressure_limit_pa: f64,
+    faulted: bool,
+}
+
+impl FingerController {
+    pub fn new(
+        map: AngleMap,
+        shaper: ReferenceShaper,
+        law: PressureLaw,
+        realiser: ValveRealiser,
+        pressure_limit_pa: f64,
+    ) -> Self {
+        Self { map, shaper, law, realiser, pressure_limit_pa, faulted: false }
+    }
+
+    /// The angle setpoint (rad). Limits are checked where setpoints enter (config, IPC).
+    pub fn set_setpoint(&mut self, angle: f64) {
+        self.shaper.set_setpoint(angle);
+    }
+
+    pub fn realiser(&self) -> &ValveRealiser {
+        &self.realiser
+    }
+
+    /// One control period with the measured gauge pressure (Pa).
+    pub fn step(&mut self, measured_pa: f64) -> ControlOutput {
+        let safety = if !measured_pa.is_finite() {
+            Override::InvalidMeasurement
+        } else if measured_pa > self.pressure_limit_pa {
+            Override::OverPressure
+        } else {
+            Override::None
+        };
+        if safety != Override::None {
+            self.faulted = true;
+            let command = self.realiser.force(ValveCommand::Vent);
+            let estimated_angle = if measured_pa.is_finite() { self.map.angle(measured_pa) } else { f64::NAN };
+            return ControlOutput { command, estimated_angle, safety, ..ControlOutput::default() };
+        }
+        if self.faulted {
+            // Back from an override: plan again from where the finger is now.
+            self.faulted = false;
+            self.shaper.restart_at(self.map.angle(measured_pa));
+            if let PressureLaw::AsmcEso(law) = &mut self.law {
+                law.reset();
+            }
+        }
+        let reference = self.shaper.step();
+        let (command, law, estimate_pa) = match &mut self.law {
+            PressureLaw::AsmcEso(law) => {
+                let command = law.step(measured_pa, reference.pressure, reference.pressure_rate, &mut self.realiser);
+                let state = law.state();
+                (command, state, state.z1)
+            }
+            PressureLaw::Hysteresis(law) => {
+                let command = self.realiser.apply(law.step(measured_pa, reference.pressure));
+                (command, AsmcEsoState::default(), measured_pa)
+            }
+        };
+        ControlOutput { command, reference, estimated_angle: self.map.angle(estimate_pa), law, safety }
+    }
+}

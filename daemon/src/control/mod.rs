@@ -1,0 +1,10 @@
+//! The control core: plain structs with `step()` methods. No I/O, no clock, no allocation, no
+//! logging; time and measurements come in as arguments.
+
+pub mod asmc_eso;
+pub mod eso;
+pub mod finger_controller;
+pub mod hysteresis;
+pub mod reference;
+pub mod valve_command;
+pub mod valve_realiser;

@@ -1,0 +1,231 @@
+//! Reference shaping: the angle setpoint becomes a pressure reference and its rate.
+//!
+//! The finger bends as an underdamped second-order system driven by the static angle θ_s(p) of the
+//! chamber pressure, so the reference is designed in θ_s and then mapped to pressure:
+//! - Setpoint motion the valves can follow (a sine, a slow ramp: less than one period's worth of
+//!   valve flow per period) is inverted through the finger model,
+//!   θ_s = θ + (2ζ/ωn)·θ̇ + θ̈/ωn², so the finger tracks it without the finger's own lag.
+//! - A jump is the part that cannot be followed. The jumps' running sum J is rate-limited to what
+//!   the valves can deliver at the current reference pressure (the ISO 6358 model times a margin),
+//!   then passed through a zero-vibration-and-derivative (ZVD) input shaper tuned to the finger:
+//!   three impulses 1 : 2K : K² (K = e^(−ζπ/√(1−ζ²))) half a damped period apart. The shaped static
+//!   angle is monotone, stays within the valves' rate, and leaves the finger at rest on the new
+//!   angle once the shaper has passed (one damped period); unlike the two-impulse ZV shaper it
+//!   tolerates ±20 % errors in the finger's ωn and ζ.
+//! - The pressure reference is the map's inverse of θ_s, clamped to the finger's pressure limit; its
+//!   rate is the backward difference.
+//! - The plan — the angle the finger model reaches when driven by θ_s — is reported alongside.
+
+use crate::control::valve_command::ValveCommand;
+use crate::model::angle_map::AngleMap;
+use crate::model::finger::{FingerDynamics, FingerState};
+use crate::model::valve_flow::ValvePair;
+
+/// Parameters of the shaping.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShaperParams {
+    /// Fraction of the valves' flow that a planned step may ask for, 0 < margin ≤ 1.
+    pub flow_margin: f64,
+    /// Highest pressure reference, gauge Pa.
+    pub max_pressure_pa: f64,
+}
+
+/// One sample of the shaped reference.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Reference {
+    /// The angle the finger model reaches along the reference, rad.
+    pub plan_angle: f64,
+    /// Static angle asked of the pressure, rad.
+    pub static_angle: f64,
+    /// Pressure reference, gauge Pa.
+    pub pressure: f64,
+    /// Its rate, Pa/s.
+    pub pressure_rate: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct ReferenceShaper {
+    map: AngleMap,
+    finger: FingerDynamics,
+    valves: ValvePair,
+    b_hat: f64,
+    params: ShaperParams,
+    period_s: f64,
+    /// K of the ZVD shaper: the ratio of successive peaks of the finger's free vibration.
+    vibration_ratio: f64,
+    setpoint: f64,
+    previous_setpoint: f64,
+    setpoint_rate: f64,
+    /// Sum of the setpoint's jumps, rad, and its rate-limited version.
+    jumps: f64,
+    jumps_limited: f64,
+    /// `jumps_limited` over the last damped period, oldest at `delay_head`.
+    delay_line: Box<[f64]>,
+    delay_head: usize,
+    plan: FingerState,
+    pressure: f64,
+}
+
+impl ReferenceShaper {
+    /// `b_hat` = k·R·T/V0 converts the valves' mass flow into a pressure rate.
+    pub fn new(
+        map: AngleMap,
+        finger: FingerDynamics,
+        valves: ValvePair,
+        b_hat: f64,
+        params: ShaperParams,
+        period_s: f64,
+    ) -> Self {
+        let zeta = finger.damping.min(0.99);
+        let damped = finger.natural_frequency * (1.0 - zeta * zeta).sqrt();
+        let half_period = std::f64::consts::PI / damped;
+        let delay_periods = ((half_period / period_s).round() as usize).max(1) * 2;
+        Self {
+            map,
+            finger,
+            valves,
+            b_hat,
+            params,
+            period_s,
+            vibration_ratio: (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp(),
+            setpoint: 0.0,
+            previous_setpoint: 0.0,
+            setpoint_rate: 0.0,
+            jumps: 0.0,
+            jumps_limited: 0.0,
+            delay_line: vec![0.0; delay_periods].into_boxed_slice(),
+            delay_head: 0,
+            plan: FingerState::default(),
+            pressure: 0.0,
+        }
+    }
+
+    /// The angle setpoint (rad) from now on.
+    pub fn set_setpoint(&mut self, angle: f64) {
+        self.setpoint = angle;
+    }
+
+    /// Restarts the plan at rest at the finger's current (estimated) angle, e.g. after a vent.
+    pub fn restart_at(&mut self, angle: f64) {
+        self.previous_setpoint = self.setpoint;
+        self.setpoint_rate = 0.0;
+        self.jumps = self.setpoint;
+        self.jumps_limited = angle;
+        self.delay_line.fill(angle);
+        self.plan = FingerState { angle, rate: 0.0 };
+        self.pressure = self.map.pressure(angle);
+    }
+
+    /// Advances one control period.
+    pub fn step(&mut self) -> Reference {
+        let h = self.period_s;
+        let (rate_up, rate_down) = self.trackable_rates();
+        let change = self.setpoint - self.previous_setpoint;
+        self.previous_setpoint = self.setpoint;
+        let old_rate = self.setpoint_rate;
+        if change > rate_up * h || change < -rate_down * h {
+            self.jumps += change;
+            self.setpoint_rate = 0.0;
+        } else {
+            self.setpoint_rate = change / h;
+        }
+        let setpoint_accel = (self.setpoint_rate - old_rate) / h;
+        let followed = self.setpoint - self.jumps;
+
+        let gap = self.jumps - self.jumps_limited;
+        let max_move = if gap > 0.0 { rate_up * h } else { rate_down * h };
+        self.jumps_limited += gap.clamp(-max_move, max_move);
+        let n = self.delay_line.len();
+        let delayed_full = self.delay_line[self.delay_head];
+        let delayed_half = self.delay_line[(self.delay_head + n / 2) % n];
+        self.delay_line[self.delay_head] = self.jumps_limited;
+        self.delay_head = (self.delay_head + 1) % n;
+        let k = self.vibration_ratio;
+        let norm = (1.0 + k) * (1.0 + k);
+        let shaped_jumps = (self.jumps_limited + 2.0 * k * delayed_half + k * k * delayed_full) / norm;
+
+        let wn = self.finger.natural_frequency;
+        let inversion = 2.0 * self.finger.damping / wn * self.setpoint_rate + setpoint_accel / (wn * wn);
+        let static_angle = shaped_jumps + followed + inversion;
+        self.finger.step(&mut self.plan, static_angle, h);
+        let pressure = self.map.pressure(static_angle).min(self.params.max_pressure_pa);
+        let pressure_rate = (pressure - self.pressure) / h;
+        self.pressure = pressure;
+        Reference { plan_angle: self.plan.angle, static_angle, pressure, pressure_rate }
+    }
+
+    /// Angle rates (rad/s, up and down) that the valves can follow at the current reference.
+    fn trackable_rates(&self) -> (f64, f64) {
+        let p = self.pressure;
+        let gain = self.params.flow_margin * self.b_hat * self.map.slope(p);
+        let fill = self.valves.flow(ValveCommand::Fill, p).max(0.0);
+        // Venting slows to nothing at atmosphere: keep a floor so that every plan ends.
+        let floor = 0.05 * self.valves.flow(ValveCommand::Fill, 0.0);
+        let vent = (-self.valves.flow(ValveCommand::Vent, p)).max(floor);
+        (gain * fill.max(floor), gain * vent)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::valve_flow::IsoValve;
+
+    fn shaper() -> ReferenceShaper {
+        let map = AngleMap::from_calibration(1176.96, 1.61, 0.05).unwrap();
+        let finger = FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * 12.0, damping: 0.4 };
+        let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
+        let valves = ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 };
+        let params = ShaperParams { flow_margin: 0.8, max_pressure_pa: 300e3 };
+        ReferenceShaper::new(map, finger, valves, 1.4 * 287.0 * 297.0 / 3.98e-6, params, 2e-4)
+    }
+
+    #[test]
+    fn a_step_plan_is_monotone_and_ends_at_rest_without_overshoot() {
+        let mut s = shaper();
+        s.set_setpoint(50f64.to_radians());
+        let mut last = Reference::default();
+        let mut peak: f64 = 0.0;
+        for _ in 0..5000 {
+            let r = s.step();
+            assert!(r.pressure >= last.pressure - 1e-9, "pressure reference must rise monotonically on an up step");
+            peak = peak.max(r.plan_angle);
+            last = r;
+        }
+        assert!(peak.to_degrees() < 50.0 + 1e-3, "overshoot {}", peak.to_degrees() - 50.0);
+        assert!((last.plan_angle.to_degrees() - 50.0).abs() < 1e-3);
+        assert!(last.pressure_rate.abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_pressure_reference_never_asks_more_than_the_valves_give() {
+        let mut s = shaper();
+        for target in [60.0, 5.0, 40.0, 0.0] {
+            s.set_setpoint(f64::to_radians(target));
+            for _ in 0..3000 {
+                let p = s.pressure;
+                let fill = s.b_hat * s.valves.flow(ValveCommand::Fill, p);
+                let r = s.step();
+                assert!(r.pressure_rate <= fill * 1.01 + 1.0, "rate {} > fill {}", r.pressure_rate, fill);
+            }
+        }
+    }
+
+    #[test]
+    fn smooth_motion_passes_through_with_the_finger_inverted() {
+        let mut s = shaper();
+        let w = 2.0 * std::f64::consts::PI * 0.625;
+        let angle = |t: f64| f64::to_radians(30.0 + 20.0 * (w * t).sin());
+        s.restart_at(angle(0.0));
+        let mut worst: f64 = 0.0;
+        for k in 0..10_000 {
+            let t = k as f64 * 2e-4;
+            s.set_setpoint(angle(t));
+            let r = s.step();
+            if t > 0.5 {
+                worst = worst.max((r.plan_angle - angle(t)).abs());
+            }
+        }
+        assert!(worst.to_degrees() < 0.02, "plan departs from the sine by {}°", worst.to_degrees());
+    }
+}

@@ -1,0 +1,7 @@
+//! The plant-in-the-loop backend and the offline simulator built on it.
+
+pub mod metrics;
+pub mod outputs;
+pub mod plant;
+pub mod runner;
+pub mod scenario;

@@ -1,0 +1,133 @@
+//! What `fingerd simulate` writes: the CSV of every period and a PNG plot in the spirit of the
+//! paper's Fig. 7 (angle, pressure, valve states).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::sim::runner::Row;
+
+/// Writes the rows as CSV with a header row.
+pub fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
+    let mut writer = csv::Writer::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    for row in rows {
+        writer.serialize(row).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    writer.flush().map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Fonts tried for the plot's text, in order; `SOFTFINGER_FONT` names another.
+const FONT_PATHS: [&str; 4] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/truetype/freefont/FreeSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+/// Registers a sans-serif font with plotters once; false if none could be found.
+fn register_font() -> bool {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *REGISTERED.get_or_init(|| {
+        let custom = std::env::var("SOFTFINGER_FONT").ok();
+        let found = custom.iter().map(String::as_str).chain(FONT_PATHS).find_map(|path| std::fs::read(path).ok());
+        match found {
+            Some(bytes) => {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
+            }
+            None => false,
+        }
+    })
+}
+
+/// Draws angle, pressure and valve states against time. Without a font the plot has no text, and
+/// the returned warning says so.
+pub fn write_plot(path: &Path, rows: &[Row], title: &str) -> Result<Option<String>, String> {
+    let labelled = register_font();
+    draw(path, rows, title, labelled).map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok((!labelled)
+        .then(|| format!("no TrueType font found (tried {FONT_PATHS:?} and $SOFTFINGER_FONT): the plot has no labels")))
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+fn draw(path: &Path, rows: &[Row], title: &str, labelled: bool) -> DrawResult {
+    let root = BitMapBackend::new(path, (1400, 1000)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = if labelled { root.titled(title, ("sans-serif", 24))? } else { root };
+    let panels = root.split_evenly((3, 1));
+    let t_end = rows.last().map_or(1.0, |r| r.t_s).max(1e-3);
+    let angle_max = rows.iter().map(|r| r.theta_ref_deg.max(r.theta_deg)).fold(1.0, f64::max) * 1.1;
+    let pressure_max = rows.iter().map(|r| r.p_ref_kpa.max(r.p_meas_kpa)).fold(1.0, f64::max) * 1.1;
+    series_panel(
+        &panels[0],
+        labelled,
+        (t_end, angle_max),
+        "angle (deg)",
+        &[
+            ("θ_ref (setpoint)", &BLACK, |r| r.theta_ref_deg),
+            ("θ (true)", &RED, |r| r.theta_deg),
+            ("θ_est (from p̂)", &BLUE, |r| r.theta_est_deg),
+        ],
+        rows,
+    )?;
+    series_panel(
+        &panels[1],
+        labelled,
+        (t_end, pressure_max),
+        "pressure (kPa)",
+        &[("p_ref", &BLACK, |r| r.p_ref_kpa), ("p_meas", &GREEN, |r| r.p_meas_kpa), ("p (true)", &RED, |r| r.p_kpa)],
+        rows,
+    )?;
+    series_panel(
+        &panels[2],
+        labelled,
+        (t_end, 2.3),
+        "valves (K1, K2 + 1.2)",
+        &[("K1 (fill)", &RED, |r| r.k1 as f64), ("K2 (vent)", &BLUE, |r| r.k2 as f64 + 1.2)],
+        rows,
+    )?;
+    root.present()?;
+    Ok(())
+}
+
+type Series<'a> = (&'a str, &'a RGBColor, fn(&Row) -> f64);
+
+fn series_panel(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    labelled: bool,
+    (t_end, y_max): (f64, f64),
+    y_label: &str,
+    series: &[Series<'_>],
+    rows: &[Row],
+) -> DrawResult {
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(12);
+    if labelled {
+        builder.x_label_area_size(36).y_label_area_size(64);
+    }
+    let mut chart = builder.build_cartesian_2d(0.0..t_end, 0.0..y_max)?;
+    let mut mesh = chart.configure_mesh();
+    if labelled {
+        mesh.x_desc("t (s)").y_desc(y_label);
+    } else {
+        mesh.x_labels(0).y_labels(0);
+    }
+    mesh.draw()?;
+    for &(name, color, value) in series {
+        let drawn =
+            chart.draw_series(LineSeries::new(rows.iter().map(|r| (r.t_s, value(r))), color.stroke_width(2)))?;
+        if labelled {
+            drawn.label(name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+    }
+    if labelled {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+    }
+    Ok(())
+}
