@@ -6,11 +6,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use softfinger::calibrate;
-use softfinger::config::{Config, ControllerKind};
+use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::sim::{metrics, outputs, runner, scenario::Scenario};
-
-/// The configuration `simulate` uses when `--config` is not given (config/sim.toml).
-const DEFAULT_CONFIG: &str = include_str!("../../config/sim.toml");
 
 #[derive(Parser)]
 #[command(name = "fingerd", version, about = "Real-time control of soft pneumatic fingers")]
@@ -97,7 +94,7 @@ fn simulate(
 ) -> Result<(), Failure> {
     let config = match config_path {
         Some(path) => Config::load(path),
-        None => Config::parse(DEFAULT_CONFIG, "config/sim.toml (built in)"),
+        None => Config::parse(SIM_CONFIG, "config/sim.toml (built in)"),
     }
     .map_err(|e| Failure::Input(e.to_string()))?;
     let finger = config.finger(finger_name).map_err(Failure::Input)?;
@@ -118,7 +115,7 @@ fn simulate(
     let png_path = out.join(format!("{name}.png"));
     outputs::write_csv(&csv_path, &rows).map_err(Failure::Runtime)?;
     if let Some(warning) =
-        outputs::write_plot(&png_path, &rows, &format!("{name}: {law:?}, supply {supply} kPa, seed {seed}"))
+        outputs::write_plot(&png_path, &rows, &format!("{name}: {}, supply {supply} kPa, seed {seed}", law.name()))
             .map_err(Failure::Runtime)?
     {
         eprintln!("fingerd: warning: {warning}");
@@ -126,13 +123,9 @@ fn simulate(
     let figures = metrics::compute(&rows, &scenario);
     println!("wrote {} ({} rows) and {}", csv_path.display(), summary.periods, png_path.display());
     let mut json = serde_json::to_value(&figures).map_err(|e| Failure::Runtime(e.to_string()))?;
-    let law_name = match law {
-        ControllerKind::AsmcEso => "asmc-eso",
-        ControllerKind::Hysteresis => "hysteresis",
-    };
     let extra = serde_json::json!({
         "scenario": name,
-        "controller": law_name,
+        "controller": law.name(),
         "finger": finger.name,
         "seed": seed,
         "supply_kpa": supply,

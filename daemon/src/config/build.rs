@@ -26,6 +26,16 @@ pub enum ControllerKind {
     Hysteresis,
 }
 
+impl ControllerKind {
+    /// The name used in configurations, flags and outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::AsmcEso => "asmc-eso",
+            Self::Hysteresis => "hysteresis",
+        }
+    }
+}
+
 impl Config {
     /// Control period, s.
     pub fn period_s(&self) -> f64 {
@@ -55,7 +65,7 @@ impl FingerConfig {
         let finger =
             FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * m.natural_hz, damping: m.damping };
         let max_pressure_pa = kpa_to_pa(self.limits.max_pressure_kpa.min(supply_kpa));
-        let shaper_params = ShaperParams { flow_margin: g.flow_margin, max_pressure_pa };
+        let shaper_params = ShaperParams { flow_margin: g.flow_margin, max_pressure_pa, shaper: g.shaper };
         let shaper = ReferenceShaper::new(self.angle_map(), finger, valves, b_hat, shaper_params, period_s);
         let periods = |ms: f64| (ms * 1e-3 / period_s).round() as usize;
         let pressure_law = match law {

@@ -6,9 +6,14 @@ mod validate;
 
 use serde::Deserialize;
 
+use crate::control::input_shaper::ShaperKind;
 use crate::toml_input::{InputError, Source, read_file};
 
 pub use build::ControllerKind;
+
+/// The simulated finger of `config/sim.toml`, built in: what `fingerd simulate` uses without
+/// `--config`.
+pub const SIM_CONFIG: &str = include_str!("../../../config/sim.toml");
 
 /// A whole configuration.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -183,6 +188,7 @@ pub struct ControllerConfig {
     pub hold_band_pulses: f64,
     pub close_periods: f64,
     pub flow_margin: f64,
+    pub shaper: ShaperKind,
     pub hysteresis_band_kpa: f64,
 }
 
@@ -200,6 +206,7 @@ impl Default for ControllerConfig {
             hold_band_pulses: 0.3,
             close_periods: 1.0,
             flow_margin: 0.85,
+            shaper: ShaperKind::Zvd,
             hysteresis_band_kpa: 1.0,
         }
     }

@@ -5,6 +5,7 @@ pub mod asmc_eso;
 pub mod eso;
 pub mod finger_controller;
 pub mod hysteresis;
+pub mod input_shaper;
 pub mod reference;
 pub mod valve_command;
 pub mod valve_realiser;

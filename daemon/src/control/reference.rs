@@ -7,15 +7,14 @@
 //!   θ_s = θ + (2ζ/ωn)·θ̇ + θ̈/ωn², so the finger tracks it without the finger's own lag.
 //! - A jump is the part that cannot be followed. The jumps' running sum J is rate-limited to what
 //!   the valves can deliver at the current reference pressure (the ISO 6358 model times a margin),
-//!   then passed through a zero-vibration-and-derivative (ZVD) input shaper tuned to the finger:
-//!   three impulses 1 : 2K : K² (K = e^(−ζπ/√(1−ζ²))) half a damped period apart. The shaped static
-//!   angle is monotone, stays within the valves' rate, and leaves the finger at rest on the new
-//!   angle once the shaper has passed (one damped period); unlike the two-impulse ZV shaper it
-//!   tolerates ±20 % errors in the finger's ωn and ζ.
+//!   then passed through an input shaper tuned to the finger (`input_shaper`: ZV or ZVD). The
+//!   shaped static angle is monotone, stays within the valves' rate, and leaves the finger at rest
+//!   on the new angle once the shaper has passed.
 //! - The pressure reference is the map's inverse of θ_s, clamped to the finger's pressure limit; its
 //!   rate is the backward difference.
 //! - The plan — the angle the finger model reaches when driven by θ_s — is reported alongside.
 
+use crate::control::input_shaper::{InputShaper, ShaperKind};
 use crate::control::valve_command::ValveCommand;
 use crate::model::angle_map::AngleMap;
 use crate::model::finger::{FingerDynamics, FingerState};
@@ -28,6 +27,8 @@ pub struct ShaperParams {
     pub flow_margin: f64,
     /// Highest pressure reference, gauge Pa.
     pub max_pressure_pa: f64,
+    /// The input shaper that steps pass through.
+    pub shaper: ShaperKind,
 }
 
 /// One sample of the shaped reference.
@@ -51,17 +52,13 @@ pub struct ReferenceShaper {
     b_hat: f64,
     params: ShaperParams,
     period_s: f64,
-    /// K of the ZVD shaper: the ratio of successive peaks of the finger's free vibration.
-    vibration_ratio: f64,
     setpoint: f64,
     previous_setpoint: f64,
     setpoint_rate: f64,
     /// Sum of the setpoint's jumps, rad, and its rate-limited version.
     jumps: f64,
     jumps_limited: f64,
-    /// `jumps_limited` over the last damped period, oldest at `delay_head`.
-    delay_line: Box<[f64]>,
-    delay_head: usize,
+    shaper: InputShaper,
     plan: FingerState,
     pressure: f64,
 }
@@ -76,10 +73,6 @@ impl ReferenceShaper {
         params: ShaperParams,
         period_s: f64,
     ) -> Self {
-        let zeta = finger.damping.min(0.99);
-        let damped = finger.natural_frequency * (1.0 - zeta * zeta).sqrt();
-        let half_period = std::f64::consts::PI / damped;
-        let delay_periods = ((half_period / period_s).round() as usize).max(1) * 2;
         Self {
             map,
             finger,
@@ -87,14 +80,12 @@ impl ReferenceShaper {
             b_hat,
             params,
             period_s,
-            vibration_ratio: (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp(),
             setpoint: 0.0,
             previous_setpoint: 0.0,
             setpoint_rate: 0.0,
             jumps: 0.0,
             jumps_limited: 0.0,
-            delay_line: vec![0.0; delay_periods].into_boxed_slice(),
-            delay_head: 0,
+            shaper: InputShaper::new(params.shaper, finger, period_s),
             plan: FingerState::default(),
             pressure: 0.0,
         }
@@ -111,7 +102,7 @@ impl ReferenceShaper {
         self.setpoint_rate = 0.0;
         self.jumps = self.setpoint;
         self.jumps_limited = angle;
-        self.delay_line.fill(angle);
+        self.shaper.reset(angle);
         self.plan = FingerState { angle, rate: 0.0 };
         self.pressure = self.map.pressure(angle);
     }
@@ -135,14 +126,7 @@ impl ReferenceShaper {
         let gap = self.jumps - self.jumps_limited;
         let max_move = if gap > 0.0 { rate_up * h } else { rate_down * h };
         self.jumps_limited += gap.clamp(-max_move, max_move);
-        let n = self.delay_line.len();
-        let delayed_full = self.delay_line[self.delay_head];
-        let delayed_half = self.delay_line[(self.delay_head + n / 2) % n];
-        self.delay_line[self.delay_head] = self.jumps_limited;
-        self.delay_head = (self.delay_head + 1) % n;
-        let k = self.vibration_ratio;
-        let norm = (1.0 + k) * (1.0 + k);
-        let shaped_jumps = (self.jumps_limited + 2.0 * k * delayed_half + k * k * delayed_full) / norm;
+        let shaped_jumps = self.shaper.step(self.jumps_limited);
 
         let wn = self.finger.natural_frequency;
         let inversion = 2.0 * self.finger.damping / wn * self.setpoint_rate + setpoint_accel / (wn * wn);
@@ -176,7 +160,7 @@ mod tests {
         let finger = FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * 12.0, damping: 0.4 };
         let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
         let valves = ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 };
-        let params = ShaperParams { flow_margin: 0.8, max_pressure_pa: 300e3 };
+        let params = ShaperParams { flow_margin: 0.8, max_pressure_pa: 300e3, shaper: ShaperKind::Zvd };
         ReferenceShaper::new(map, finger, valves, 1.4 * 287.0 * 297.0 / 3.98e-6, params, 2e-4)
     }
 

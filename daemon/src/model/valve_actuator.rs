@@ -1,8 +1,13 @@
 //! A solenoid valve as the plant sees it: the command reaches the poppet after a response delay, and
-//! once open the valve stays open for at least its minimum on-time (a shorter pulse does not close
-//! it earlier). Allocation-free: commands in flight sit in a fixed ring.
+//! a pulse shorter than the minimum on-time does not open it at all (the minimum useful pulse).
+//! A short pulse is known to be short when its end was commanded before its start reaches the
+//! poppet, which holds whenever the minimum on-time is not longer than the delay (the default and
+//! the data-sheet case); a longer minimum on-time is modelled only as far as that look-ahead goes.
+//! Allocation-free: commands in flight sit in a fixed ring.
 
 const IN_FLIGHT: usize = 64;
+/// Pulses within this of the minimum on-time count as long enough (period arithmetic is inexact).
+const TIME_TOLERANCE_S: f64 = 1e-9;
 
 /// One ON/OFF valve with response delay and minimum on-time.
 #[derive(Clone, Debug)]
@@ -14,8 +19,6 @@ pub struct ValveActuator {
     len: usize,
     last_commanded: bool,
     open: bool,
-    opened_at_s: f64,
-    close_requested: bool,
 }
 
 impl ValveActuator {
@@ -28,8 +31,6 @@ impl ValveActuator {
             len: 0,
             last_commanded: false,
             open: false,
-            opened_at_s: 0.0,
-            close_requested: false,
         }
     }
 
@@ -40,8 +41,7 @@ impl ValveActuator {
         }
         self.last_commanded = open;
         if self.len == IN_FLIGHT {
-            let (at, level) = self.pop();
-            self.apply(at, level);
+            self.open = self.pop().1;
         }
         let tail = (self.head + self.len) % IN_FLIGHT;
         self.in_flight[tail] = (now_s + self.delay_s, open);
@@ -51,13 +51,23 @@ impl ValveActuator {
     /// Whether the valve is open at time `now_s` (times must not go backwards).
     pub fn is_open(&mut self, now_s: f64) -> bool {
         while self.len > 0 && self.in_flight[self.head].0 <= now_s {
-            let (at, level) = self.pop();
-            self.apply(at, level);
+            let (at, open) = self.pop();
+            if open
+                && self.len > 0
+                && !self.in_flight[self.head].1
+                && self.in_flight[self.head].0 < at + self.min_on_s - TIME_TOLERANCE_S
+            {
+                // Too short to move the poppet: the pulse and its end both vanish.
+                self.pop();
+                continue;
+            }
+            self.open = open;
         }
-        if self.open && self.close_requested && now_s >= self.opened_at_s + self.min_on_s {
-            self.open = false;
-            self.close_requested = false;
-        }
+        self.open
+    }
+
+    /// Whether the valve was open at the last `is_open` query.
+    pub fn was_open(&self) -> bool {
         self.open
     }
 
@@ -66,18 +76,6 @@ impl ValveActuator {
         self.head = (self.head + 1) % IN_FLIGHT;
         self.len -= 1;
         event
-    }
-
-    fn apply(&mut self, at_s: f64, open: bool) {
-        if open {
-            if !self.open {
-                self.open = true;
-                self.opened_at_s = at_s;
-            }
-            self.close_requested = false;
-        } else if self.open {
-            self.close_requested = true;
-        }
     }
 }
 
@@ -97,13 +95,19 @@ mod tests {
     }
 
     #[test]
-    fn a_short_pulse_is_stretched_to_the_minimum_on_time() {
+    fn a_pulse_shorter_than_the_minimum_on_time_does_not_open_the_valve() {
         let mut v = ValveActuator::new(1e-3, 1e-3);
         v.command(0.0, true);
-        v.command(0.2e-3, false);
-        assert!(v.is_open(1.5e-3));
-        assert!(v.is_open(1.99e-3));
-        assert!(!v.is_open(2.0e-3));
+        v.command(0.8e-3, false);
+        for i in 0..30 {
+            assert!(!v.is_open(i as f64 * 0.1e-3));
+        }
+        v.command(3e-3, true);
+        v.command(4e-3, false);
+        assert!(!v.is_open(3.9e-3));
+        assert!(v.is_open(4.0e-3));
+        assert!(v.is_open(4.9e-3));
+        assert!(!v.is_open(5.0e-3));
     }
 
     #[test]

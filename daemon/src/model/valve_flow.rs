@@ -17,7 +17,8 @@ impl IsoValve {
     /// Mass flow (kg/s, ≥ 0) from `upstream_pa` to `downstream_pa` (absolute), gas at `temperature_k`.
     /// Zero when the downstream pressure is not lower.
     pub fn mass_flow(&self, upstream_pa: f64, downstream_pa: f64, temperature_k: f64) -> f64 {
-        if !(upstream_pa > downstream_pa) || upstream_pa <= 0.0 {
+        // Written so that a NaN pressure also gives no flow.
+        if upstream_pa.partial_cmp(&downstream_pa) != Some(std::cmp::Ordering::Greater) || upstream_pa <= 0.0 {
             return 0.0;
         }
         let choked = self.conductance * upstream_pa * ISO6358_DENSITY * (ISO6358_TEMPERATURE_K / temperature_k).sqrt();

@@ -67,7 +67,7 @@ fn draw(path: &Path, rows: &[Row], title: &str, labelled: bool) -> DrawResult {
         &[
             ("θ_ref (setpoint)", &BLACK, |r| r.theta_ref_deg),
             ("θ (true)", &RED, |r| r.theta_deg),
-            ("θ_est (from p̂)", &BLUE, |r| r.theta_est_deg),
+            ("θ_est (from the pressure estimate)", &BLUE, |r| r.theta_est_deg),
         ],
         rows,
     )?;
@@ -79,17 +79,66 @@ fn draw(path: &Path, rows: &[Row], title: &str, labelled: bool) -> DrawResult {
         &[("p_ref", &BLACK, |r| r.p_ref_kpa), ("p_meas", &GREEN, |r| r.p_meas_kpa), ("p (true)", &RED, |r| r.p_kpa)],
         rows,
     )?;
-    series_panel(
-        &panels[2],
-        labelled,
-        (t_end, 2.3),
-        "valves (K1, K2 + 1.2)",
-        &[("K1 (fill)", &RED, |r| r.k1 as f64), ("K2 (vent)", &BLUE, |r| r.k2 as f64 + 1.2)],
-        rows,
-    )?;
+    valve_panel(&panels[2], labelled, t_end, rows)?;
     root.present()?;
     Ok(())
 }
+
+/// The valve states as filled bars: K1 on the lower lane, K2 on the upper.
+fn valve_panel(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    labelled: bool,
+    t_end: f64,
+    rows: &[Row],
+) -> DrawResult {
+    let mut builder = ChartBuilder::on(area);
+    builder.margin(12);
+    if labelled {
+        builder.x_label_area_size(36).y_label_area_size(64);
+    }
+    let mut chart = builder.build_cartesian_2d(0.0..t_end, 0.0..2.3)?;
+    let mut mesh = chart.configure_mesh();
+    if labelled {
+        mesh.x_desc("t (s)").y_desc("valves: K1 low, K2 high").y_labels(0);
+    } else {
+        mesh.x_labels(0).y_labels(0);
+    }
+    mesh.draw()?;
+    let lanes: [Lane<'_>; 2] = [("K1 (fill)", RED, |r| r.k1, 0.1), ("K2 (vent)", BLUE, |r| r.k2, 1.2)];
+    for (name, color, open, base) in lanes {
+        let mut bars = Vec::new();
+        let mut opened_at = None;
+        for row in rows {
+            match (open(row) == 1, opened_at) {
+                (true, None) => opened_at = Some(row.t_s),
+                (false, Some(t0)) => {
+                    bars.push(Rectangle::new([(t0, base), (row.t_s, base + 1.0)], color.filled()));
+                    opened_at = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(t0) = opened_at {
+            bars.push(Rectangle::new([(t0, base), (t_end, base + 1.0)], color.filled()));
+        }
+        let drawn = chart.draw_series(bars)?;
+        if labelled {
+            drawn.label(name).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.filled()));
+        }
+    }
+    if labelled {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+    }
+    Ok(())
+}
+
+/// A valve lane: name, colour, the valve's state in a row, and the lane's base height.
+type Lane<'a> = (&'a str, RGBColor, fn(&Row) -> u8, f64);
 
 type Series<'a> = (&'a str, &'a RGBColor, fn(&Row) -> f64);
 

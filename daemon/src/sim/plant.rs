@@ -65,6 +65,11 @@ impl FingerPlant {
         self.bending.angle
     }
 
+    /// Whether K1 and K2 were open during the last integration step.
+    pub fn valves_open(&self) -> (bool, bool) {
+        (self.k1.was_open(), self.k2.was_open())
+    }
+
     pub fn params(&self) -> &FingerPlantParams {
         &self.params
     }

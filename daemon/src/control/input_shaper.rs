@@ -1,0 +1,127 @@
+//! Input shapers for an underdamped second-order system: a signal convolved with a few impulses
+//! spaced half a damped period apart leaves the system at rest when the signal stops changing.
+//! ZV (two impulses, half a period long) is the fastest; ZVD (three, one period long) tolerates
+//! about ±20 % error in the natural frequency and damping. Allocation happens only in `new`.
+
+use serde::Deserialize;
+
+use crate::model::finger::FingerDynamics;
+
+/// Which shaper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShaperKind {
+    /// Zero vibration: impulses 1 : K at 0 and T/2.
+    Zv,
+    /// Zero vibration and derivative: impulses 1 : 2K : K² at 0, T/2 and T.
+    Zvd,
+}
+
+#[derive(Clone, Debug)]
+pub struct InputShaper {
+    /// Impulse amplitudes (summing to 1), the first applying to the present input.
+    amplitudes: [f64; 3],
+    impulses: usize,
+    /// Half a damped period, in samples.
+    spacing: usize,
+    /// The last (impulses − 1)·spacing inputs, oldest at `head`.
+    history: Box<[f64]>,
+    head: usize,
+}
+
+impl InputShaper {
+    /// A shaper for `system` sampled every `period_s`.
+    pub fn new(kind: ShaperKind, system: FingerDynamics, period_s: f64) -> Self {
+        let zeta = system.damping.clamp(0.0, 0.99);
+        let damped = system.natural_frequency * (1.0 - zeta * zeta).sqrt();
+        let spacing = ((std::f64::consts::PI / damped / period_s).round() as usize).max(1);
+        // K: the ratio of successive half-period peaks of the free vibration.
+        let k = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
+        let (amplitudes, impulses) = match kind {
+            ShaperKind::Zv => ([1.0 / (1.0 + k), k / (1.0 + k), 0.0], 2),
+            ShaperKind::Zvd => {
+                let norm = (1.0 + k) * (1.0 + k);
+                ([1.0 / norm, 2.0 * k / norm, k * k / norm], 3)
+            }
+        };
+        Self { amplitudes, impulses, spacing, history: vec![0.0; (impulses - 1) * spacing].into_boxed_slice(), head: 0 }
+    }
+
+    /// How long the shaper stretches a change, s.
+    pub fn duration_s(&self, period_s: f64) -> f64 {
+        self.history.len() as f64 * period_s
+    }
+
+    /// Forgets the past: as if the input had always been `value`.
+    pub fn reset(&mut self, value: f64) {
+        self.history.fill(value);
+    }
+
+    /// Shapes one sample.
+    pub fn step(&mut self, input: f64) -> f64 {
+        let n = self.history.len();
+        let mut shaped = self.amplitudes[0] * input;
+        for i in 1..self.impulses {
+            // The input i·spacing samples ago sits (impulses − 1 − i)·spacing after the oldest.
+            let offset = (self.impulses - 1 - i) * self.spacing;
+            shaped += self.amplitudes[i] * self.history[(self.head + offset) % n];
+        }
+        self.history[self.head] = input;
+        self.head = (self.head + 1) % n;
+        shaped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::finger::FingerState;
+
+    const FINGER: FingerDynamics =
+        FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * 12.0, damping: 0.4 };
+
+    /// Peak overshoot of the finger driven by a shaped unit step, for a finger that differs from the
+    /// shaper's model by `scale` in natural frequency.
+    fn overshoot(kind: ShaperKind, scale: f64) -> f64 {
+        let h = 1e-4;
+        let mut shaper = InputShaper::new(kind, FINGER, h);
+        let real = FingerDynamics { natural_frequency: FINGER.natural_frequency * scale, ..FINGER };
+        let mut state = FingerState::default();
+        let mut peak: f64 = 0.0;
+        for _ in 0..20_000 {
+            real.step(&mut state, shaper.step(1.0), h);
+            peak = peak.max(state.angle);
+        }
+        peak - 1.0
+    }
+
+    #[test]
+    fn shaped_steps_do_not_overshoot_the_modelled_finger() {
+        // Unshaped, ζ = 0.4 overshoots by 25 %.
+        assert!(overshoot(ShaperKind::Zv, 1.0) < 0.005);
+        assert!(overshoot(ShaperKind::Zvd, 1.0) < 0.005);
+    }
+
+    #[test]
+    fn zvd_tolerates_a_wrong_natural_frequency_better_than_zv() {
+        let zv = overshoot(ShaperKind::Zv, 1.2);
+        let zvd = overshoot(ShaperKind::Zvd, 1.2);
+        assert!(zvd < 0.6 * zv, "ZVD {zvd} vs ZV {zv}");
+        assert!(zvd < 0.02);
+    }
+
+    #[test]
+    fn amplitudes_sum_to_one_and_durations_follow_the_damped_period() {
+        for kind in [ShaperKind::Zv, ShaperKind::Zvd] {
+            let mut s = InputShaper::new(kind, FINGER, 1e-4);
+            let mut last = 0.0;
+            for _ in 0..2000 {
+                last = s.step(1.0);
+            }
+            assert!((last - 1.0).abs() < 1e-12);
+        }
+        // Damped period of 12 Hz, ζ = 0.4: 1/(12·√0.84) = 90.9 ms.
+        let zvd = InputShaper::new(ShaperKind::Zvd, FINGER, 1e-4);
+        assert!((zvd.duration_s(1e-4) - 0.0909).abs() < 2e-4);
+    }
+}

@@ -1,0 +1,127 @@
+//! The command-line contracts of `fingerd`: `simulate`, `calibrate` and `check-config` — files,
+//! columns, exit codes and the JSON last line.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn fingerd(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fingerd")).args(args).current_dir(cwd).output().expect("fingerd runs")
+}
+
+fn last_json(output: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let last = stdout.lines().last().expect("stdout has a last line");
+    serde_json::from_str(last).unwrap_or_else(|e| panic!("last line {last:?} is not JSON: {e}"))
+}
+
+fn repo_file(path: &str) -> String {
+    format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn simulate_writes_csv_png_and_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = fingerd(&["simulate", "--scenario", "leak", "--seed", "3", "--out", "run"], dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let metrics = last_json(&out);
+    assert_eq!(metrics["scenario"], "leak");
+    assert_eq!(metrics["controller"], "asmc-eso");
+    assert!(metrics["steady_error_deg"].as_f64().unwrap() < 0.5);
+
+    let csv = std::fs::read_to_string(dir.path().join("run/leak.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(
+        header.starts_with("t_s,theta_ref_deg,theta_deg,theta_est_deg,p_ref_kpa,p_kpa,p_meas_kpa,k1,k2"),
+        "{header}"
+    );
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 10_000, "one row per 0.2 ms period over 2 s");
+    assert!((rows[1][0] - rows[0][0] - 2e-4).abs() < 1e-12);
+    assert!(rows.iter().all(|r| (r[7] == 0.0 || r[7] == 1.0) && (r[8] == 0.0 || r[8] == 1.0) && r[7] + r[8] < 2.0));
+    assert!(rows.iter().all(|r| r[1] == 30.0));
+
+    let png = std::fs::read(dir.path().join("run/leak.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn simulate_names_outputs_after_a_scenario_file_and_takes_its_supply() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = "duration_s = 1.0\nsupply_kpa = 420.0\n[[setpoint]]\nat_s = 0.0\nangle_deg = 25.0\n[[leak]]\nat_s = 0.4\nmass_flow_kg_s = 5e-7\n";
+    std::fs::write(dir.path().join("my_case.toml"), scenario).unwrap();
+    let out = fingerd(&["simulate", "--scenario", "my_case.toml", "--controller", "hysteresis"], dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let metrics = last_json(&out);
+    assert_eq!(metrics["scenario"], "my_case");
+    assert_eq!(metrics["controller"], "hysteresis");
+    assert_eq!(metrics["supply_kpa"], 420.0);
+    assert!(dir.path().join("my_case.csv").exists() && dir.path().join("my_case.png").exists());
+}
+
+#[test]
+fn bad_scenarios_exit_2_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        ("duration_s = 0.0\n", "duration_s"),
+        ("duration_s = 1.0\n[[setpoint]]\nat_s = 2.0\nangle_deg = 10.0\n", "setpoint[0].at_s"),
+        ("duration_s = 1.0\n[[setpoint]]\nat_s = 0.0\nangle_deg = nan\n", "setpoint[0].angle_deg"),
+        ("duration_s = 1.0\n[[setpoint]]\nat_s = 0.0\nangle_deg = 91.0\n", "setpoint[0].angle_deg"),
+        ("duration_s = 1.0\nwind = 3\n", "wind"),
+        ("duration_s = 1.0\n[[leak]]\nat_s = 0.5\nconductance_ratio = 0.1\nmass_flow_kg_s = 1e-6\n", "leak[0]"),
+    ];
+    for (text, key) in cases {
+        std::fs::write(dir.path().join("bad.toml"), text).unwrap();
+        let out = fingerd(&["simulate", "--scenario", "bad.toml"], dir.path());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text:?}: {stderr}");
+        assert!(stderr.contains(key), "{text:?}: {stderr} should name {key}");
+        assert!(!dir.path().join("bad.csv").exists(), "nothing is written for a bad scenario");
+    }
+}
+
+#[test]
+fn check_config_accepts_the_shipped_config_and_refuses_bad_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let ok = fingerd(&["check-config", &repo_file("config/sim.toml")], dir.path());
+    assert_eq!(ok.status.code(), Some(0), "{}", String::from_utf8_lossy(&ok.stderr));
+    let cases = [
+        ("[loop]\nrate_hz = 5000.0\nspeed = 2\n", "loop.speed", ":3:"),
+        (
+            "[[finger]]\nname = \"a\"\n[finger.controller]\nsliding_gain_per_s = -1.0\n",
+            "finger[0].controller.sliding_gain_per_s",
+            ":4:",
+        ),
+        ("[[finger]]\nname = \"a\"\n[[finger]]\nname = \"a\"\n", "finger[1].name", ":4:"),
+        ("[[finger]]\nname = \"a\"\n[finger.limits]\nmax_angle_deg = 150.0\n", "finger[0].limits.max_angle_deg", ":4:"),
+        ("[supply]\npressure_kpa = \"high\"\n", "supply.pressure_kpa", ":2:"),
+    ];
+    for (text, key, line) in cases {
+        std::fs::write(dir.path().join("bad.toml"), text).unwrap();
+        let out = fingerd(&["check-config", "bad.toml"], dir.path());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text:?}: {stderr}");
+        assert!(stderr.contains(key) && stderr.contains(line), "{text:?}: {stderr} should name {key} at {line}");
+    }
+}
+
+#[test]
+fn calibrate_fits_table_1_and_reports_errors_by_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let table = "pressure_mpa,angle_deg\n0,0\n0.06,4.281\n0.08,8.191\n0.10,10.221\n0.12,17.01\n0.14,21.275\n0.16,30.634\n0.18,39.901\n0.20,46.989\n0.22,54.484\n0.24,68.077\n";
+    std::fs::write(dir.path().join("table.csv"), table).unwrap();
+    let out = fingerd(&["calibrate", "table.csv"], dir.path());
+    assert!(out.status.success());
+    let fit = last_json(&out);
+    assert!((fit["mu1"].as_f64().unwrap() - 1177.64).abs() < 0.01);
+    assert!((fit["mu2"].as_f64().unwrap() + 1.833).abs() < 0.001);
+    assert!((fit["r2"].as_f64().unwrap() - 0.99703).abs() < 1e-5);
+    assert!(fit["rmse_deg"].as_f64().unwrap() > 0.0);
+    let snippet = String::from_utf8_lossy(&out.stdout);
+    assert!(snippet.contains("[finger.calibration]") && snippet.contains("mu1 = 1177.6"));
+
+    std::fs::write(dir.path().join("bad.csv"), "pressure_mpa,angle_deg\n0.1,10\n0.2,?\n").unwrap();
+    let out = fingerd(&["calibrate", "bad.csv"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bad.csv:3"));
+}
