@@ -1,35 +1,22 @@
 //! The control-core targets, as integration tests on the default plant with the default controller:
 //! the paper's three scenarios, the baseline comparison, and other setpoint sequences, dwell times,
-//! leak sizes and supply pressures than the built-in ones. Every figure is the mean over 6 seeds.
+//! leak sizes and supply pressures than the built-in ones. Every figure is the mean over the 6 seeds of `batch::SEEDS`.
 
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
-use softfinger::sim::metrics::{self, Metrics};
-use softfinger::sim::runner::{self, Setup};
+use softfinger::sim::batch::{self, openings_per_s};
+use softfinger::sim::metrics::Metrics;
 use softfinger::sim::scenario::{LeakEvent, Scenario, SetpointEvent};
-
-const SEEDS: std::ops::RangeInclusive<u64> = 1..=6;
 
 fn config() -> Config {
     Config::parse(SIM_CONFIG, "config/sim.toml").expect("the shipped configuration is valid")
 }
 
-/// Runs a scenario for every seed and returns each run's figures.
 fn runs(scenario: &Scenario, law: ControllerKind, supply_kpa: Option<f64>) -> Vec<Metrics> {
-    let config = config();
-    let finger = &config.fingers[0];
-    let supply_kpa = supply_kpa.or(scenario.supply_kpa).unwrap_or(config.supply.pressure_kpa);
-    SEEDS
-        .map(|seed| {
-            let setup = Setup { config: &config, finger, law, supply_kpa, seed };
-            let (rows, _) = runner::run_collect(&setup, scenario);
-            metrics::compute(&rows, scenario)
-        })
-        .collect()
+    batch::run_seeds(&config(), scenario, law, supply_kpa)
 }
 
 fn mean(runs: &[Metrics], figure: impl Fn(&Metrics) -> Option<f64>) -> f64 {
-    let values: Vec<f64> = runs.iter().map(|m| figure(m).expect("the scenario has this figure")).collect();
-    values.iter().sum::<f64>() / values.len() as f64
+    batch::mean(runs, figure).expect("every run of the scenario has this figure")
 }
 
 fn built_in(name: &str) -> Scenario {
@@ -42,7 +29,7 @@ fn step_meets_the_must_targets() {
     let steady = mean(&r, |m| m.steady_error_deg);
     let overshoot = mean(&r, |m| m.overshoot_deg);
     let settling = mean(&r, |m| m.settling_time_s);
-    let openings = mean(&r, |m| Some(m.openings_per_s_k1.max(m.openings_per_s_k2)));
+    let openings = mean(&r, openings_per_s);
     eprintln!("step: steady {steady:.4}° overshoot {overshoot:.4}° settling {settling:.4} s openings {openings:.1}/s");
     assert!(steady <= 0.05, "steady error {steady}°");
     assert!(overshoot <= 0.25, "overshoot {overshoot}°");
@@ -136,7 +123,7 @@ fn other_sequences_meet_the_must_targets() {
             .iter()
             .flat_map(|m| m.steps.iter().filter(|s| (s.to_deg - s.from_deg).abs() >= 10.0).map(|s| s.settling_time_s))
             .fold(0.0, f64::max);
-        let openings = mean(&r, |m| Some(m.openings_per_s_k1.max(m.openings_per_s_k2)));
+        let openings = mean(&r, openings_per_s);
         eprintln!(
             "{name}: steady {steady:.4}° overshoot {overshoot:.4}° worst settling {settling:.4} s openings {openings:.1}/s"
         );

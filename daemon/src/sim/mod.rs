@@ -1,5 +1,6 @@
 //! The plant-in-the-loop backend and the offline simulator built on it.
 
+pub mod batch;
 pub mod metrics;
 pub mod outputs;
 pub mod plant;
