@@ -44,7 +44,11 @@ fn simulator_speed(c: &mut Criterion) {
     let mut group = c.benchmark_group("simulator");
     group.sample_size(20);
     group.bench_function("one_finger_1s_5kHz_20us", |b| {
-        b.iter(|| runner::run(&setup, &scenario, |row| drop(black_box(row))));
+        b.iter(|| {
+            runner::run(&setup, &scenario, |row| {
+                black_box(row);
+            })
+        });
     });
     group.finish();
 }

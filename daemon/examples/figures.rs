@@ -50,12 +50,29 @@ fn main() {
     println!("| step: overshoot, deg | ≤ 0.25 | ≤ 0.1 | {:.4} | {:.4} |", ours.overshoot, base.overshoot);
     println!("| step: 2 % settling, s | ≤ 0.20 | ≤ 0.16 | {:.4} | {:.4} |", ours.settling, base.settling);
     println!("| step: openings per s per valve | ≤ 80 | ≤ 40 | {:.1} | {:.1} |", ours.openings, base.openings);
-    println!("| sine: RMS error 1–4 s, deg | ≤ 0.10 | ≤ 0.05 | {:.4} | {:.4} ({}) |", ours.sine_rms, base.sine_rms, lower(ours.sine_rms, base.sine_rms));
-    println!("| leak 380 kPa: error 1.5–2 s, deg | ≤ 0.08 | ≤ 0.04 | {:.4} | {:.4} ({}) |", ours.leak_380, base.leak_380, lower(ours.leak_380, base.leak_380));
-    println!("| leak 420 kPa: error 1.5–2 s, deg | ≤ 0.08 | ≤ 0.04 | {:.4} | {:.4} ({}) |", ours.leak_420, base.leak_420, lower(ours.leak_420, base.leak_420));
+    println!(
+        "| sine: RMS error 1–4 s, deg | ≤ 0.10 | ≤ 0.05 | {:.4} | {:.4} ({}) |",
+        ours.sine_rms,
+        base.sine_rms,
+        lower(ours.sine_rms, base.sine_rms)
+    );
+    println!(
+        "| leak 380 kPa: error 1.5–2 s, deg | ≤ 0.08 | ≤ 0.04 | {:.4} | {:.4} ({}) |",
+        ours.leak_380,
+        base.leak_380,
+        lower(ours.leak_380, base.leak_380)
+    );
+    println!(
+        "| leak 420 kPa: error 1.5–2 s, deg | ≤ 0.08 | ≤ 0.04 | {:.4} | {:.4} ({}) |",
+        ours.leak_420,
+        base.leak_420,
+        lower(ours.leak_420, base.leak_420)
+    );
 
     println!();
-    println!("| controller's model error | shaper | step steady, deg | overshoot, deg | settling, s | sine RMS, deg | leak 380, deg |");
+    println!(
+        "| controller's model error | shaper | step steady, deg | overshoot, deg | settling, s | sine RMS, deg | leak 380, deg |"
+    );
     println!("|---|---|---|---|---|---|---|");
     type Edit = fn(&mut softfinger::config::ModelConfig);
     let cases: [(&str, Edit); 9] = [

@@ -80,6 +80,7 @@ impl FingerConfig {
                     robust_gain_max: kpa_to_pa(g.robust_gain_max_kpa_per_s),
                     hold_band_pulses: g.hold_band_pulses,
                     close_periods: g.close_periods,
+                    reverse_rest_s: g.reverse_rest_ms * 1e-3,
                     min_on_s: m.valve_min_on_ms * 1e-3,
                 };
                 PressureLaw::AsmcEso(Box::new(AsmcEso::new(gains, valves, b_hat, period_s, periods(m.valve_delay_ms))))

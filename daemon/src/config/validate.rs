@@ -127,6 +127,7 @@ impl FingerConfig {
         non_negative(format!("{at}.controller.adaptation_leakage_per_s"), g.adaptation_leakage_per_s)?;
         non_negative(format!("{at}.controller.robust_gain_max_kpa_per_s"), g.robust_gain_max_kpa_per_s)?;
         within(format!("{at}.controller.hold_band_pulses"), g.hold_band_pulses, 0.0, 10.0)?;
+        within(format!("{at}.controller.reverse_rest_ms"), g.reverse_rest_ms, 0.0, 1000.0)?;
         within(format!("{at}.controller.close_periods"), g.close_periods, 0.0, 100.0)?;
         within(format!("{at}.controller.flow_margin"), g.flow_margin, 0.05, 1.0)?;
         positive(format!("{at}.controller.hysteresis_band_kpa"), g.hysteresis_band_kpa)?;

@@ -32,6 +32,9 @@ pub struct AsmcEsoGains {
     pub robust_gain_max: f64,
     /// Hold band, as a fraction of the larger minimum-pulse pressure step of K1 and K2.
     pub hold_band_pulses: f64,
+    /// For this long after a valve closes, opening the other one needs half a pulse's worth of
+    /// demand (it paces the dither), s.
+    pub reverse_rest_s: f64,
     /// An open valve closes when the error left is worth less than this many periods of its flow.
     pub close_periods: f64,
     /// Minimum on-time of the valves, s.
@@ -127,7 +130,12 @@ impl AsmcEso {
         let fill_rate = b_hat * self.valves.flow(ValveCommand::Fill, predicted).max(0.0);
         let vent_rate = -b_hat * self.valves.flow(ValveCommand::Vent, predicted).min(0.0);
         let pulse_pa = fill_rate.max(vent_rate) * g.min_on_s;
-        let band = HoldBand { open_pa: g.hold_band_pulses * pulse_pa, close_periods: g.close_periods };
+        let band = HoldBand {
+            open_pa: g.hold_band_pulses * pulse_pa,
+            reverse_pa: 0.5 * pulse_pa,
+            rest_periods: (g.reverse_rest_s / h).round() as u32,
+            close_periods: g.close_periods,
+        };
         let command = realiser.realise(rate_wanted, g.sliding_gain, fill_rate, vent_rate, band, h);
         self.push_history(command);
         command
