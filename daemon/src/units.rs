@@ -25,10 +25,6 @@ pub fn mpa_to_pa(mpa: f64) -> f64 {
     mpa * 1e6
 }
 
-pub fn pa_to_mpa(pa: f64) -> f64 {
-    pa * 1e-6
-}
-
 pub fn deg_to_rad(deg: f64) -> f64 {
     deg.to_radians()
 }

@@ -47,11 +47,6 @@ impl InputShaper {
         Self { amplitudes, impulses, spacing, history: vec![0.0; (impulses - 1) * spacing].into_boxed_slice(), head: 0 }
     }
 
-    /// How long the shaper stretches a change, s.
-    pub fn duration_s(&self, period_s: f64) -> f64 {
-        self.history.len() as f64 * period_s
-    }
-
     /// Forgets the past: as if the input had always been `value`.
     pub fn reset(&mut self, value: f64) {
         self.history.fill(value);
@@ -120,8 +115,10 @@ mod tests {
             }
             assert!((last - 1.0).abs() < 1e-12);
         }
-        // Damped period of 12 Hz, ζ = 0.4: 1/(12·√0.84) = 90.9 ms.
-        let zvd = InputShaper::new(ShaperKind::Zvd, FINGER, 1e-4);
-        assert!((zvd.duration_s(1e-4) - 0.0909).abs() < 2e-4);
+        // Damped period of 12 Hz, ζ = 0.4: 1/(12·√0.84) = 90.9 ms; its half is 455 samples of 0.1 ms,
+        // so a ZVD-shaped step first reaches its end at sample 2·455.
+        let mut zvd = InputShaper::new(ShaperKind::Zvd, FINGER, 1e-4);
+        let samples = (0..1000).position(|_| (zvd.step(1.0) - 1.0).abs() < 1e-12).unwrap();
+        assert_eq!(samples, 910);
     }
 }

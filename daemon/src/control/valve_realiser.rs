@@ -105,10 +105,6 @@ impl ValveRealiser {
         command
     }
 
-    pub fn command(&self) -> ValveCommand {
-        self.command
-    }
-
     /// How often K1 has opened.
     pub fn openings_k1(&self) -> u64 {
         self.openings_k1

@@ -70,10 +70,6 @@ impl FingerPlant {
         (self.k1.was_open(), self.k2.was_open())
     }
 
-    pub fn params(&self) -> &FingerPlantParams {
-        &self.params
-    }
-
     /// Opens a further leak (leaks add up).
     pub fn add_leak(&mut self, leak: Leaks) {
         self.leaks.orifice_conductance += leak.orifice_conductance;
