@@ -36,8 +36,6 @@ pub struct ShaperParams {
 pub struct Reference {
     /// The angle the finger model reaches along the reference, rad.
     pub plan_angle: f64,
-    /// Static angle asked of the pressure, rad.
-    pub static_angle: f64,
     /// Pressure reference, gauge Pa.
     pub pressure: f64,
     /// Its rate, Pa/s.
@@ -135,7 +133,7 @@ impl ReferenceShaper {
         let pressure = self.map.pressure(static_angle).min(self.params.max_pressure_pa);
         let pressure_rate = (pressure - self.pressure) / h;
         self.pressure = pressure;
-        Reference { plan_angle: self.plan.angle, static_angle, pressure, pressure_rate }
+        Reference { plan_angle: self.plan.angle, pressure, pressure_rate }
     }
 
     /// Angle rates (rad/s, up and down) that the valves can follow at the current reference.

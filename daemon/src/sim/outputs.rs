@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::sim::runner::Row;
@@ -84,26 +85,48 @@ fn draw(path: &Path, rows: &[Row], title: &str, labelled: bool) -> DrawResult {
     Ok(())
 }
 
-/// The valve states as filled bars: K1 on the lower lane, K2 on the upper.
-fn valve_panel(
-    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// A panel's axes, against time from 0 to `t_end`.
+fn axes<'a, 'b>(
+    area: &'a Area<'b>,
     labelled: bool,
     t_end: f64,
-    rows: &[Row],
-) -> DrawResult {
+    y_max: f64,
+    y_label: &str,
+) -> Result<Chart<'a, 'b>, Box<dyn std::error::Error>> {
     let mut builder = ChartBuilder::on(area);
     builder.margin(12);
     if labelled {
         builder.x_label_area_size(36).y_label_area_size(64);
     }
-    let mut chart = builder.build_cartesian_2d(0.0..t_end, 0.0..2.3)?;
+    let mut chart = builder.build_cartesian_2d(0.0..t_end, 0.0..y_max)?;
     let mut mesh = chart.configure_mesh();
     if labelled {
-        mesh.x_desc("t (s)").y_desc("valves: K1 low, K2 high").y_labels(0);
+        mesh.x_desc("t (s)").y_desc(y_label);
     } else {
         mesh.x_labels(0).y_labels(0);
     }
     mesh.draw()?;
+    Ok(chart)
+}
+
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, labelled: bool) -> DrawResult {
+    if labelled {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()?;
+    }
+    Ok(())
+}
+
+/// The valve states as filled bars: K1 on the lower lane, K2 on the upper.
+fn valve_panel(area: &Area<'_>, labelled: bool, t_end: f64, rows: &[Row]) -> DrawResult {
+    let mut chart = axes(area, labelled, t_end, 2.3, "valves: K1 low, K2 high")?;
     let lanes: [Lane<'_>; 2] = [("K1 (fill)", RED, |r| r.k1, 0.1), ("K2 (vent)", BLUE, |r| r.k2, 1.2)];
     for (name, color, open, base) in lanes {
         let mut bars = Vec::new();
@@ -126,15 +149,7 @@ fn valve_panel(
             drawn.label(name).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.filled()));
         }
     }
-    if labelled {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
-    }
-    Ok(())
+    legend(&mut chart, labelled)
 }
 
 /// A valve lane: name, colour, the valve's state in a row, and the lane's base height.
@@ -143,40 +158,20 @@ type Lane<'a> = (&'a str, RGBColor, fn(&Row) -> u8, f64);
 type Series<'a> = (&'a str, &'a RGBColor, fn(&Row) -> f64);
 
 fn series_panel(
-    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    area: &Area<'_>,
     labelled: bool,
     (t_end, y_max): (f64, f64),
     y_label: &str,
     series: &[Series<'_>],
     rows: &[Row],
 ) -> DrawResult {
-    let mut builder = ChartBuilder::on(area);
-    builder.margin(12);
-    if labelled {
-        builder.x_label_area_size(36).y_label_area_size(64);
-    }
-    let mut chart = builder.build_cartesian_2d(0.0..t_end, 0.0..y_max)?;
-    let mut mesh = chart.configure_mesh();
-    if labelled {
-        mesh.x_desc("t (s)").y_desc(y_label);
-    } else {
-        mesh.x_labels(0).y_labels(0);
-    }
-    mesh.draw()?;
+    let mut chart = axes(area, labelled, t_end, y_max, y_label)?;
     for &(name, color, value) in series {
         let drawn =
-            chart.draw_series(LineSeries::new(rows.iter().map(|r| (r.t_s, value(r))), color.stroke_width(2)))?;
+            chart.draw_series(LineSeries::new(rows.iter().map(|r| (r.t_s, value(r))), color.stroke_width(1)))?;
         if labelled {
             drawn.label(name).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
     }
-    if labelled {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
-    }
-    Ok(())
+    legend(&mut chart, labelled)
 }
