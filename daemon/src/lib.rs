@@ -3,14 +3,17 @@
 //! - [`model`]: the physics of a finger (angle map, valves, chamber, bending, sensor, leaks).
 //! - [`control`]: the pure control core (reference shaping, ASMC-ESO, hysteresis baseline, valves).
 //! - [`hw`]: the traits that the hardware drivers and the simulated plant implement.
+//! - [`rt`]: the real-time loop's clock, schedule and hand loop.
 //! - [`sim`]: the plant-in-the-loop backend, scenarios, the offline simulator and its metrics.
 //! - [`config`]: the configuration file; [`calibrate`]: fitting a finger's angle map.
 
 pub mod calibrate;
 pub mod config;
 pub mod control;
+pub mod daemon;
 pub mod hw;
 pub mod model;
+pub mod rt;
 pub mod sim;
 pub mod toml_input;
 pub mod units;

@@ -1,6 +1,315 @@
-//! Types that cross the IPC boundary between `fingerd` and its clients.
-//!
-//! A skeleton until the daemon issue defines the payloads.
+//! The types that cross the IPC boundary between `fingerd` and its clients, over iceoryx2 shared
+//! memory. Every payload is `#[repr(C)]`, fixed-size, free of pointers, and carries
+//! `PROTOCOL_VERSION`; `docs/ipc.md` writes down their layout for clients in other languages.
 
-/// Version of the IPC protocol that this crate describes.
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the payloads below; a receiver drops a payload of another version.
 pub const PROTOCOL_VERSION: u16 = 1;
+/// Most fingers one hand (one daemon) drives.
+pub const MAX_FINGERS: usize = 8;
+/// Bytes of a finger name (ASCII, NUL-padded).
+pub const NAME_LEN: usize = 16;
+/// Bytes of a refusal reason (UTF-8, NUL-padded).
+pub const REASON_LEN: usize = 96;
+
+/// A finger's name: ASCII letters, digits, `_` or `-`, NUL-padded to `NAME_LEN` bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct FingerName {
+    pub bytes: [u8; NAME_LEN],
+}
+
+/// Why a string is not a finger name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NameError(pub String);
+
+impl std::fmt::Display for NameError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?} is not a finger name (1 to {NAME_LEN} ASCII letters, digits, '_' or '-')", self.0)
+    }
+}
+
+impl std::error::Error for NameError {}
+
+impl FingerName {
+    pub fn new(name: &str) -> Result<Self, NameError> {
+        let valid = !name.is_empty()
+            && name.len() <= NAME_LEN
+            && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        if !valid {
+            return Err(NameError(name.to_owned()));
+        }
+        let mut bytes = [0u8; NAME_LEN];
+        bytes[..name.len()].copy_from_slice(name.as_bytes());
+        Ok(Self { bytes })
+    }
+
+    /// The name, or `"?"` if the bytes are not one (a malformed payload).
+    pub fn as_str(&self) -> &str {
+        let end = self.bytes.iter().position(|&b| b == 0).unwrap_or(NAME_LEN);
+        std::str::from_utf8(&self.bytes[..end]).unwrap_or("?")
+    }
+}
+
+/// What a setpoint asks of a finger.
+pub mod setpoint_kind {
+    /// Go to `angle_deg`.
+    pub const ANGLE: u8 = 0;
+    /// Vent the finger and hold it vented.
+    pub const VENT: u8 = 1;
+    /// Give the finger up: the next lower-priority setpoint, or the safe action, takes over.
+    pub const RELEASE: u8 = 2;
+    /// Clear the finger's latched faults.
+    pub const CLEAR_FAULT: u8 = 3;
+}
+
+/// A client's command for one finger (service `<instance>/setpoint`, many publishers).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::Setpoint")]
+pub struct Setpoint {
+    pub version: u16,
+    /// One of `setpoint_kind`.
+    pub kind: u8,
+    /// Higher wins; equal priorities: the latest setpoint wins.
+    pub priority: u8,
+    /// The finger is the client's until this long after this setpoint, ms; 0 holds until replaced.
+    pub lease_ms: u32,
+    pub finger: FingerName,
+    /// Chosen by the client, unique per process (for example pid << 32 | random).
+    pub client_id: u64,
+    /// Strictly increasing per client; a setpoint not newer than the client's last is refused.
+    pub sequence: u64,
+    /// The client's CLOCK_MONOTONIC when it sent the setpoint, ns.
+    pub timestamp_ns: u64,
+    pub angle_deg: f64,
+}
+
+/// Why a setpoint was refused.
+pub mod refusal {
+    pub const NONE: u8 = 0;
+    pub const UNKNOWN_FINGER: u8 = 1;
+    pub const NOT_A_NUMBER: u8 = 2;
+    pub const OUT_OF_LIMITS: u8 = 3;
+    pub const STALE_SEQUENCE: u8 = 4;
+    pub const STALE_TIMESTAMP: u8 = 5;
+    pub const LOWER_PRIORITY: u8 = 6;
+    pub const WRONG_VERSION: u8 = 7;
+    pub const UNKNOWN_KIND: u8 = 8;
+    pub const FAULTED: u8 = 9;
+}
+
+/// The daemon's verdict on one setpoint (service `<instance>/setpoint_reply`; a client reads the
+/// replies that carry its `client_id`).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::SetpointReply")]
+pub struct SetpointReply {
+    pub version: u16,
+    /// 1 accepted, 0 refused.
+    pub accepted: u8,
+    /// One of `refusal`.
+    pub reason_code: u8,
+    pub _reserved: u32,
+    pub client_id: u64,
+    pub sequence: u64,
+    pub finger: FingerName,
+    /// Human-readable reason, UTF-8, NUL-padded.
+    pub reason: [u8; REASON_LEN],
+}
+
+impl SetpointReply {
+    /// The reason as text.
+    pub fn reason_text(&self) -> &str {
+        let end = self.reason.iter().position(|&b| b == 0).unwrap_or(REASON_LEN);
+        std::str::from_utf8(&self.reason[..end]).unwrap_or("(malformed reason)")
+    }
+}
+
+/// Fills a NUL-padded text field, cutting at a character boundary.
+pub fn text_field<const N: usize>(text: &str) -> [u8; N] {
+    let mut out = [0u8; N];
+    let mut end = text.len().min(N);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&text.as_bytes()[..end]);
+    out
+}
+
+/// A finger's operating mode, as reported in telemetry and status.
+pub mod mode {
+    /// Vented and idle (the start, and the safe action).
+    pub const VENTED: u8 = 0;
+    /// Following an angle setpoint.
+    pub const TRACKING: u8 = 1;
+    /// A fault holds the finger in its safe action until cleared.
+    pub const FAULTED: u8 = 2;
+}
+
+/// Fault flags (bits), latched until cleared.
+pub mod fault {
+    pub const SENSOR_INVALID: u32 = 1 << 0;
+    pub const OVER_PRESSURE: u32 = 1 << 1;
+    pub const LEASE_EXPIRED: u32 = 1 << 2;
+}
+
+/// One finger in one telemetry sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct FingerTelemetry {
+    pub setpoint_deg: f64,
+    /// The shaped plan the reference follows.
+    pub plan_deg: f64,
+    /// θ(p̂), the angle the controller believes.
+    pub theta_est_deg: f64,
+    pub p_ref_kpa: f64,
+    pub p_meas_kpa: f64,
+    /// ESO states and the adaptive gain.
+    pub z1_kpa: f64,
+    pub z2_kpa_per_s: f64,
+    pub e_hat_kpa_per_s: f64,
+    pub openings_k1: u64,
+    pub openings_k2: u64,
+    /// `fault` bits.
+    pub faults: u32,
+    /// One of `mode`.
+    pub mode: u8,
+    pub k1: u8,
+    pub k2: u8,
+    pub _reserved: u8,
+}
+
+/// Timing of the loop, per telemetry sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct LoopTiming {
+    /// Time since the previous cycle began, ns.
+    pub period_ns: u64,
+    /// How late this cycle woke after its deadline, ns.
+    pub wake_latency_ns: u64,
+    /// How long the cycle's work took, ns.
+    pub execution_ns: u64,
+    /// Periods skipped because a cycle overran, since start.
+    pub overruns: u64,
+}
+
+/// One sample of the whole hand (service `<instance>/telemetry`, one publisher).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::Telemetry")]
+pub struct Telemetry {
+    pub version: u16,
+    /// How many entries of `finger` are in use.
+    pub finger_count: u8,
+    pub _reserved: [u8; 5],
+    /// Loop cycle of this sample since start.
+    pub cycle: u64,
+    /// The daemon's CLOCK_MONOTONIC at the start of the cycle, ns.
+    pub t_ns: u64,
+    pub timing: LoopTiming,
+    pub finger: [FingerTelemetry; MAX_FINGERS],
+}
+
+/// A finger's configuration and state, in the status.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct FingerStatus {
+    pub name: FingerName,
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+    pub max_pressure_kpa: f64,
+    pub setpoint_deg: f64,
+    /// The client whose setpoint holds the finger (0: none).
+    pub owner_client_id: u64,
+    /// Lease left, ms (0: none, or no lease).
+    pub lease_left_ms: u64,
+    pub setpoints_accepted: u64,
+    pub setpoints_refused: u64,
+    pub faults: u32,
+    pub mode: u8,
+    pub owner_priority: u8,
+    pub _reserved: [u8; 2],
+}
+
+/// The hand's configuration, state and loop statistics (service `<instance>/status`, one publisher,
+/// the latest kept for late subscribers).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::Status")]
+pub struct Status {
+    pub version: u16,
+    pub finger_count: u8,
+    /// 1 if the loop runs under SCHED_FIFO with memory locked.
+    pub real_time: u8,
+    pub _reserved: u32,
+    pub rate_hz: f64,
+    pub cycles: u64,
+    pub overruns: u64,
+    pub max_wake_latency_ns: u64,
+    pub max_execution_ns: u64,
+    /// Telemetry samples the loop had to drop because the comms thread fell behind.
+    pub telemetry_dropped: u64,
+    pub finger: [FingerStatus; MAX_FINGERS],
+}
+
+/// Event ids on `<instance>/events`.
+pub mod event {
+    /// A finger latched a fault; read the status for which.
+    pub const FAULT: usize = 1;
+    /// The status changed (an owner, a lease, a mode).
+    pub const STATUS: usize = 2;
+    /// The daemon is shutting down.
+    pub const SHUTDOWN: usize = 3;
+}
+
+/// Service names, under an instance name.
+pub mod service {
+    pub const SETPOINT: &str = "setpoint";
+    pub const SETPOINT_REPLY: &str = "setpoint_reply";
+    pub const TELEMETRY: &str = "telemetry";
+    pub const STATUS: &str = "status";
+    pub const EVENTS: &str = "events";
+
+    /// The instance a daemon or client uses when none is named.
+    pub const DEFAULT_INSTANCE: &str = "softfinger";
+
+    /// `<instance>/<service>`.
+    pub fn name(instance: &str, service: &str) -> String {
+        format!("{instance}/{service}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_refuse_bad_text() {
+        assert_eq!(FingerName::new("index").unwrap().as_str(), "index");
+        assert_eq!(FingerName::new("a_very_long_name").unwrap().as_str(), "a_very_long_name");
+        assert!(FingerName::new("").is_err());
+        assert!(FingerName::new("seventeen_chars__").is_err());
+        assert!(FingerName::new("in dex").is_err());
+        assert!(FingerName::new("ïndex").is_err());
+    }
+
+    #[test]
+    fn text_fields_cut_at_character_boundaries() {
+        let field: [u8; 4] = text_field("aéé");
+        assert_eq!(&field, b"a\xc3\xa9\0");
+    }
+
+    #[test]
+    fn layouts_are_what_docs_ipc_md_says() {
+        assert_eq!(std::mem::size_of::<FingerName>(), 16);
+        assert_eq!(std::mem::size_of::<Setpoint>(), 56);
+        assert_eq!(std::mem::size_of::<SetpointReply>(), 8 + 8 + 8 + 16 + REASON_LEN);
+        assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8);
+        assert_eq!(std::mem::size_of::<LoopTiming>(), 32);
+        assert_eq!(std::mem::size_of::<Telemetry>(), 8 + 8 + 8 + 32 + MAX_FINGERS * 88);
+        assert_eq!(std::mem::size_of::<FingerStatus>(), 16 + 8 * 8 + 8);
+        assert_eq!(std::mem::size_of::<Status>(), 8 + 8 * 6 + MAX_FINGERS * 88);
+    }
+}

@@ -46,7 +46,9 @@ pub struct FingerController {
     law: PressureLaw,
     realiser: ValveRealiser,
     pressure_limit_pa: f64,
-    faulted: bool,
+    /// Set while the finger is vented by an override or on request: the next tracking period plans
+    /// again from where the finger is.
+    replan: bool,
 }
 
 impl FingerController {
@@ -57,7 +59,7 @@ impl FingerController {
         realiser: ValveRealiser,
         pressure_limit_pa: f64,
     ) -> Self {
-        Self { map, shaper, law, realiser, pressure_limit_pa, faulted: false }
+        Self { map, shaper, law, realiser, pressure_limit_pa, replan: false }
     }
 
     /// The angle setpoint (rad). Limits are checked where setpoints enter (config, IPC).
@@ -67,6 +69,15 @@ impl FingerController {
 
     pub fn realiser(&self) -> &ValveRealiser {
         &self.realiser
+    }
+
+    /// One period vented on request (no setpoint, a lapsed lease, a latched fault): K2 opens at once.
+    pub fn vent(&mut self, measured_pa: f64) -> ControlOutput {
+        self.replan = true;
+        let command = self.realiser.force(ValveCommand::Vent);
+        let estimated_angle = if measured_pa.is_finite() { self.map.angle(measured_pa) } else { f64::NAN };
+        let reference = Reference::default();
+        ControlOutput { command, reference, estimated_angle, ..ControlOutput::default() }
     }
 
     /// One control period with the measured gauge pressure (Pa).
@@ -79,14 +90,11 @@ impl FingerController {
             Override::None
         };
         if safety != Override::None {
-            self.faulted = true;
-            let command = self.realiser.force(ValveCommand::Vent);
-            let estimated_angle = if measured_pa.is_finite() { self.map.angle(measured_pa) } else { f64::NAN };
-            return ControlOutput { command, estimated_angle, safety, ..ControlOutput::default() };
+            return ControlOutput { safety, ..self.vent(measured_pa) };
         }
-        if self.faulted {
-            // Back from an override: plan again from where the finger is now.
-            self.faulted = false;
+        if self.replan {
+            // Back from venting: plan again from where the finger is now.
+            self.replan = false;
             self.shaper.restart_at(self.map.angle(measured_pa));
             if let PressureLaw::AsmcEso(law) = &mut self.law {
                 law.reset();

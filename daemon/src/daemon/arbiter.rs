@@ -1,0 +1,312 @@
+//! Setpoint arbitration, per finger: validation, replay protection, priority and leases. It runs on
+//! the comms thread (it may allocate); what it decides reaches the loop as a `FingerCommand`.
+//!
+//! Rules: a setpoint for an unknown finger, of another protocol version or kind, not a finite
+//! number, outside the finger's limits, not newer than its client's last (sequence), or stamped more
+//! than `MAX_AGE_NS` away from now, is refused with a reason. A setpoint of lower priority than the
+//! finger's current owner is refused while that owner's lease runs (or forever, without a lease);
+//! equal or higher priority takes the finger over. A lease that runs out, or a release by the owner,
+//! frees the finger and vents it (the safe action). Vent and clear-fault are always accepted.
+
+use std::collections::HashMap;
+
+use softfinger_shared::{PROTOCOL_VERSION, Setpoint, refusal, setpoint_kind};
+
+use crate::rt::hand_loop::FingerCommand;
+
+/// How far a setpoint's timestamp may be from the daemon's clock, ns.
+pub const MAX_AGE_NS: u64 = 1_000_000_000;
+
+/// A finger as the arbiter knows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FingerLimits {
+    pub name: String,
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+}
+
+/// The client holding a finger.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Owner {
+    pub client_id: u64,
+    pub priority: u8,
+    /// 0: no lease.
+    pub lease_until_ns: u64,
+    pub angle_deg: f64,
+}
+
+/// The outcome of one setpoint.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    Accepted,
+    Refused { code: u8, reason: String },
+}
+
+#[derive(Debug, Clone)]
+struct FingerState {
+    limits: FingerLimits,
+    owner: Option<Owner>,
+    clear_faults: u64,
+    accepted: u64,
+    refused: u64,
+}
+
+impl FingerState {
+    fn command(&self) -> FingerCommand {
+        match self.owner {
+            Some(o) => FingerCommand {
+                angle: Some(o.angle_deg.to_radians()),
+                lease_until_ns: o.lease_until_ns,
+                clear_faults: self.clear_faults,
+            },
+            None => FingerCommand { clear_faults: self.clear_faults, ..FingerCommand::VENT },
+        }
+    }
+}
+
+/// The arbitration of a hand.
+#[derive(Debug, Clone)]
+pub struct Arbiter {
+    fingers: Vec<FingerState>,
+    last_sequence: HashMap<u64, u64>,
+}
+
+/// A finger's counters and owner, for the status.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FingerReport {
+    pub owner: Option<Owner>,
+    pub accepted: u64,
+    pub refused: u64,
+}
+
+impl Arbiter {
+    pub fn new(fingers: Vec<FingerLimits>) -> Self {
+        let fingers = fingers
+            .into_iter()
+            .map(|limits| FingerState { limits, owner: None, clear_faults: 0, accepted: 0, refused: 0 })
+            .collect();
+        Self { fingers, last_sequence: HashMap::new() }
+    }
+
+    /// Judges a setpoint received at `now_ns`; on acceptance also returns the finger's index and
+    /// its new command.
+    pub fn submit(&mut self, setpoint: &Setpoint, now_ns: u64) -> (Verdict, Option<(usize, FingerCommand)>) {
+        let index = self.fingers.iter().position(|f| f.limits.name == setpoint.finger.as_str());
+        let verdict = self.judge(setpoint, index, now_ns);
+        let Some(index) = index else { return (verdict, None) };
+        let finger = &mut self.fingers[index];
+        match verdict {
+            Verdict::Refused { .. } => {
+                finger.refused += 1;
+                (verdict, None)
+            }
+            Verdict::Accepted => {
+                finger.accepted += 1;
+                self.last_sequence.insert(setpoint.client_id, setpoint.sequence);
+                let lease_until_ns =
+                    if setpoint.lease_ms == 0 { 0 } else { now_ns + u64::from(setpoint.lease_ms) * 1_000_000 };
+                match setpoint.kind {
+                    setpoint_kind::ANGLE => {
+                        finger.owner = Some(Owner {
+                            client_id: setpoint.client_id,
+                            priority: setpoint.priority,
+                            lease_until_ns,
+                            angle_deg: setpoint.angle_deg,
+                        });
+                    }
+                    setpoint_kind::VENT => finger.owner = None,
+                    setpoint_kind::RELEASE => {
+                        if finger.owner.is_some_and(|o| o.client_id == setpoint.client_id) {
+                            finger.owner = None;
+                        }
+                    }
+                    _ => finger.clear_faults += 1,
+                }
+                (verdict, Some((index, finger.command())))
+            }
+        }
+    }
+
+    fn judge(&self, s: &Setpoint, index: Option<usize>, now_ns: u64) -> Verdict {
+        let refuse = |code, reason: String| Verdict::Refused { code, reason };
+        if s.version != PROTOCOL_VERSION {
+            return refuse(
+                refusal::WRONG_VERSION,
+                format!("protocol version {} (the daemon speaks {PROTOCOL_VERSION})", s.version),
+            );
+        }
+        let Some(index) = index else {
+            let names: Vec<&str> = self.fingers.iter().map(|f| f.limits.name.as_str()).collect();
+            return refuse(
+                refusal::UNKNOWN_FINGER,
+                format!("no finger {:?}; the hand has {names:?}", s.finger.as_str()),
+            );
+        };
+        let finger = &self.fingers[index];
+        if !matches!(
+            s.kind,
+            setpoint_kind::ANGLE | setpoint_kind::VENT | setpoint_kind::RELEASE | setpoint_kind::CLEAR_FAULT
+        ) {
+            return refuse(refusal::UNKNOWN_KIND, format!("unknown setpoint kind {}", s.kind));
+        }
+        if let Some(&last) = self.last_sequence.get(&s.client_id)
+            && s.sequence <= last
+        {
+            return refuse(
+                refusal::STALE_SEQUENCE,
+                format!("sequence {} is not after this client's last, {last}", s.sequence),
+            );
+        }
+        if now_ns.abs_diff(s.timestamp_ns) > MAX_AGE_NS {
+            return refuse(
+                refusal::STALE_TIMESTAMP,
+                format!("timestamp {} ns is over 1 s from the daemon's clock", s.timestamp_ns),
+            );
+        }
+        if s.kind != setpoint_kind::ANGLE {
+            return Verdict::Accepted;
+        }
+        let l = &finger.limits;
+        if !s.angle_deg.is_finite() {
+            return refuse(refusal::NOT_A_NUMBER, format!("angle {} is not a finite number", s.angle_deg));
+        }
+        if s.angle_deg < l.min_angle_deg || s.angle_deg > l.max_angle_deg {
+            return refuse(
+                refusal::OUT_OF_LIMITS,
+                format!(
+                    "{} deg is outside {}'s limits [{}, {}] deg",
+                    s.angle_deg, l.name, l.min_angle_deg, l.max_angle_deg
+                ),
+            );
+        }
+        if let Some(owner) = finger.owner
+            && owner.client_id != s.client_id
+            && s.priority < owner.priority
+            && (owner.lease_until_ns == 0 || now_ns < owner.lease_until_ns)
+        {
+            return refuse(
+                refusal::LOWER_PRIORITY,
+                format!(
+                    "{} is held by client {:#x} at priority {} (this setpoint: {})",
+                    l.name, owner.client_id, owner.priority, s.priority
+                ),
+            );
+        }
+        Verdict::Accepted
+    }
+
+    /// Frees the fingers whose owner's lease ended by `now_ns`; returns the commands that changed.
+    pub fn expire(&mut self, now_ns: u64) -> impl Iterator<Item = (usize, FingerCommand)> + '_ {
+        self.fingers.iter_mut().enumerate().filter_map(move |(i, f)| {
+            let lapsed = f.owner.is_some_and(|o| o.lease_until_ns != 0 && now_ns >= o.lease_until_ns);
+            lapsed.then(|| {
+                f.owner = None;
+                (i, f.command())
+            })
+        })
+    }
+
+    /// A finger's owner and counters.
+    pub fn report(&self, index: usize) -> FingerReport {
+        let f = &self.fingers[index];
+        FingerReport { owner: f.owner, accepted: f.accepted, refused: f.refused }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use softfinger_shared::FingerName;
+
+    const NOW: u64 = 10_000_000_000;
+
+    fn arbiter() -> Arbiter {
+        let limits = |name: &str| FingerLimits { name: name.into(), min_angle_deg: 0.0, max_angle_deg: 90.0 };
+        Arbiter::new(vec![limits("index"), limits("thumb")])
+    }
+
+    fn setpoint(client_id: u64, sequence: u64, angle_deg: f64) -> Setpoint {
+        Setpoint {
+            version: PROTOCOL_VERSION,
+            kind: setpoint_kind::ANGLE,
+            priority: 1,
+            lease_ms: 0,
+            finger: FingerName::new("index").unwrap(),
+            client_id,
+            sequence,
+            timestamp_ns: NOW,
+            angle_deg,
+        }
+    }
+
+    fn code(verdict: &Verdict) -> u8 {
+        match verdict {
+            Verdict::Accepted => refusal::NONE,
+            Verdict::Refused { code, .. } => *code,
+        }
+    }
+
+    #[test]
+    fn accepts_a_valid_setpoint_and_commands_the_finger() {
+        let mut a = arbiter();
+        let (verdict, command) = a.submit(&setpoint(7, 1, 30.0), NOW);
+        assert_eq!(verdict, Verdict::Accepted);
+        let (index, command) = command.unwrap();
+        assert_eq!(index, 0);
+        assert_eq!(command.angle, Some(30f64.to_radians()));
+        assert_eq!(a.report(0).accepted, 1);
+    }
+
+    #[test]
+    fn refuses_every_kind_of_bad_setpoint_with_its_reason() {
+        let mut a = arbiter();
+        let cases = [
+            (Setpoint { finger: FingerName::new("pinky").unwrap(), ..setpoint(1, 1, 10.0) }, refusal::UNKNOWN_FINGER),
+            (setpoint(1, 2, f64::NAN), refusal::NOT_A_NUMBER),
+            (setpoint(1, 3, f64::INFINITY), refusal::NOT_A_NUMBER),
+            (setpoint(1, 4, -1.0), refusal::OUT_OF_LIMITS),
+            (setpoint(1, 5, 90.5), refusal::OUT_OF_LIMITS),
+            (Setpoint { version: 9, ..setpoint(1, 6, 10.0) }, refusal::WRONG_VERSION),
+            (Setpoint { kind: 42, ..setpoint(1, 7, 10.0) }, refusal::UNKNOWN_KIND),
+            (Setpoint { timestamp_ns: NOW - 2 * MAX_AGE_NS, ..setpoint(1, 8, 10.0) }, refusal::STALE_TIMESTAMP),
+        ];
+        for (s, expected) in cases {
+            let (verdict, command) = a.submit(&s, NOW);
+            assert_eq!(code(&verdict), expected, "{s:?}: {verdict:?}");
+            assert!(command.is_none());
+        }
+        assert_eq!(a.submit(&setpoint(1, 10, 10.0), NOW).0, Verdict::Accepted);
+        assert_eq!(code(&a.submit(&setpoint(1, 10, 20.0), NOW).0), refusal::STALE_SEQUENCE, "a replay");
+        assert_eq!(code(&a.submit(&setpoint(1, 9, 20.0), NOW).0), refusal::STALE_SEQUENCE, "an older one");
+        assert_eq!(a.report(0).refused, 9);
+    }
+
+    #[test]
+    fn a_higher_priority_wins_and_a_lower_one_waits_for_the_lease() {
+        let mut a = arbiter();
+        let high = Setpoint { priority: 5, lease_ms: 250, ..setpoint(1, 1, 40.0) };
+        assert_eq!(a.submit(&high, NOW).0, Verdict::Accepted);
+        let low = Setpoint { priority: 2, ..setpoint(2, 1, 10.0) };
+        assert_eq!(code(&a.submit(&low, NOW + 1_000).0), refusal::LOWER_PRIORITY);
+        let lapsed: Vec<_> = a.expire(NOW + 250_000_000).collect();
+        assert_eq!(lapsed, [(0, FingerCommand::VENT)], "the lease ran out: the finger is freed and vented");
+        assert_eq!(a.submit(&Setpoint { sequence: 2, ..low }, NOW + 250_000_001).0, Verdict::Accepted);
+        let higher = Setpoint { priority: 9, ..setpoint(3, 1, 60.0) };
+        assert_eq!(a.submit(&higher, NOW + 300_000_000).0, Verdict::Accepted, "a higher priority takes over");
+        assert_eq!(a.report(0).owner.unwrap().client_id, 3);
+    }
+
+    #[test]
+    fn vent_release_and_clear_fault() {
+        let mut a = arbiter();
+        a.submit(&setpoint(1, 1, 40.0), NOW);
+        let release_by_other = Setpoint { kind: setpoint_kind::RELEASE, ..setpoint(2, 1, 0.0) };
+        a.submit(&release_by_other, NOW);
+        assert!(a.report(0).owner.is_some(), "only the owner releases");
+        let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::CLEAR_FAULT, ..setpoint(2, 2, 0.0) }, NOW);
+        assert_eq!(command.unwrap().1.clear_faults, 1);
+        let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::VENT, priority: 0, ..setpoint(2, 3, 0.0) }, NOW);
+        assert_eq!(command.unwrap().1.angle, None, "anyone may vent");
+        assert!(a.report(0).owner.is_none());
+    }
+}

@@ -1,0 +1,3 @@
+//! The daemon's non-real-time side: setpoint arbitration (and, with the comms thread, iceoryx2).
+
+pub mod arbiter;

@@ -1,0 +1,347 @@
+//! One hand's control cycle, read → update → write for every finger, with the safety that no
+//! command can override: a finger starts vented, a lease that ends vents it, a measurement that is
+//! not a number latches a fault that holds it vented until cleared, and the controller itself vents
+//! above the pressure limit. It trades with the comms thread only through wait-free structures: a
+//! triple buffer per finger brings the latest command in, a bounded lock-free queue takes telemetry
+//! out (a full queue drops the sample and counts it). After construction it does not allocate.
+
+use std::sync::Arc;
+
+use crossbeam::queue::ArrayQueue;
+use softfinger_shared::{FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSION, Telemetry, fault, mode};
+use triple_buffer::{Input, Output, triple_buffer};
+
+use crate::control::finger_controller::{FingerController, Override};
+use crate::control::valve_command::ValveCommand;
+use crate::hw::{PressureInputs, ValveBank};
+use crate::units::{pa_to_kpa, rad_to_deg};
+
+/// What the comms thread asks of one finger.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FingerCommand {
+    /// An angle (rad) to track, or None to vent.
+    pub angle: Option<f64>,
+    /// The command lapses at this CLOCK_MONOTONIC time, ns (0: never).
+    pub lease_until_ns: u64,
+    /// Raised by one each time the client asks to clear the finger's latched faults.
+    pub clear_faults: u64,
+}
+
+impl FingerCommand {
+    /// Vent, without a lease: the start and the safe action.
+    pub const VENT: Self = Self { angle: None, lease_until_ns: 0, clear_faults: 0 };
+}
+
+/// The hardware of a hand: valves and sensors, and for a simulated hand the passing of time.
+pub trait Backend: ValveBank + PressureInputs {
+    /// `elapsed_s` of real time passed since the previous cycle (the simulated plant integrates it).
+    fn elapse(&mut self, _elapsed_s: f64) {}
+}
+
+impl Backend for crate::sim::plant::SimHand {
+    fn elapse(&mut self, elapsed_s: f64) {
+        self.advance(elapsed_s);
+    }
+}
+
+/// The comms thread's ends of a hand loop's exchange.
+pub struct LoopPorts {
+    pub commands: Vec<Input<FingerCommand>>,
+    pub telemetry: Arc<ArrayQueue<Telemetry>>,
+}
+
+struct FingerSlot {
+    controller: FingerController,
+    commands: Output<FingerCommand>,
+    cleared: u64,
+    latched: u32,
+}
+
+/// The control cycle of one hand.
+pub struct HandLoop<B: Backend> {
+    fingers: Vec<FingerSlot>,
+    backend: B,
+    measured: Vec<f64>,
+    valves: Vec<ValveCommand>,
+    telemetry: Arc<ArrayQueue<Telemetry>>,
+    decimation: u64,
+    cycle: u64,
+    dropped: u64,
+    write_errors: u64,
+}
+
+impl<B: Backend> HandLoop<B> {
+    /// A loop over `controllers` (at most `MAX_FINGERS`), every finger vented; telemetry every
+    /// `decimation` cycles into a queue of `queue_len` samples.
+    pub fn new(controllers: Vec<FingerController>, backend: B, decimation: u64, queue_len: usize) -> (Self, LoopPorts) {
+        let n = controllers.len().min(MAX_FINGERS);
+        let mut inputs = Vec::with_capacity(n);
+        let fingers = controllers
+            .into_iter()
+            .take(n)
+            .map(|controller| {
+                let (input, output) = triple_buffer(&FingerCommand::VENT);
+                inputs.push(input);
+                FingerSlot { controller, commands: output, cleared: 0, latched: 0 }
+            })
+            .collect();
+        let telemetry = Arc::new(ArrayQueue::new(queue_len.max(1)));
+        let hand = Self {
+            fingers,
+            backend,
+            measured: vec![0.0; n],
+            valves: vec![ValveCommand::Vent; n],
+            telemetry: Arc::clone(&telemetry),
+            decimation: decimation.max(1),
+            cycle: 0,
+            dropped: 0,
+            write_errors: 0,
+        };
+        (hand, LoopPorts { commands: inputs, telemetry })
+    }
+
+    /// Telemetry samples dropped because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Cycles whose valve or sensor access failed (every finger vented and read as NaN then).
+    pub fn hardware_errors(&self) -> u64 {
+        self.write_errors
+    }
+
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    /// One cycle at `now_ns`, `elapsed_s` after the previous one; `timing` describes the previous
+    /// cycle and goes out with the telemetry.
+    pub fn cycle(&mut self, now_ns: u64, elapsed_s: f64, timing: LoopTiming) {
+        self.backend.elapse(elapsed_s);
+        if self.backend.read(&mut self.measured).is_err() {
+            self.write_errors += 1;
+            self.measured.fill(f64::NAN);
+        }
+        let publish = self.cycle % self.decimation == 0;
+        let mut sample = publish.then(|| Telemetry {
+            version: PROTOCOL_VERSION,
+            finger_count: self.fingers.len() as u8,
+            _reserved: [0; 5],
+            cycle: self.cycle,
+            t_ns: now_ns,
+            timing,
+            finger: [FingerTelemetry::default(); MAX_FINGERS],
+        });
+        for (i, slot) in self.fingers.iter_mut().enumerate() {
+            let (command, report) = slot.cycle(now_ns, self.measured[i]);
+            self.valves[i] = command;
+            if let Some(sample) = sample.as_mut() {
+                sample.finger[i] = report;
+            }
+        }
+        if self.backend.write(&self.valves).is_err() {
+            self.write_errors += 1;
+        }
+        if let Some(sample) = sample
+            && self.telemetry.push(sample).is_err()
+        {
+            self.dropped += 1;
+        }
+        self.cycle += 1;
+    }
+
+    /// Vents every finger at once (shutdown).
+    pub fn vent_all(&mut self) {
+        self.valves.fill(ValveCommand::Vent);
+        if self.backend.write(&self.valves).is_err() {
+            self.write_errors += 1;
+        }
+    }
+}
+
+impl FingerSlot {
+    /// One finger's cycle: the command to write and its telemetry.
+    fn cycle(&mut self, now_ns: u64, measured_pa: f64) -> (ValveCommand, FingerTelemetry) {
+        let command = *self.commands.read();
+        if command.clear_faults != self.cleared {
+            self.cleared = command.clear_faults;
+            self.latched = 0;
+        }
+        let lapsed = command.lease_until_ns != 0 && now_ns >= command.lease_until_ns;
+        let target = if lapsed || self.latched != 0 { None } else { command.angle };
+        let out = match target {
+            Some(angle) => {
+                self.controller.set_setpoint(angle);
+                self.controller.step(measured_pa)
+            }
+            None => {
+                let mut out = self.controller.vent(measured_pa);
+                if !measured_pa.is_finite() {
+                    out.safety = Override::InvalidMeasurement;
+                }
+                out
+            }
+        };
+        let mut flags = self.latched;
+        match out.safety {
+            Override::InvalidMeasurement => {
+                self.latched |= fault::SENSOR_INVALID;
+                flags |= fault::SENSOR_INVALID;
+            }
+            Override::OverPressure => flags |= fault::OVER_PRESSURE,
+            Override::None => {}
+        }
+        if lapsed {
+            flags |= fault::LEASE_EXPIRED;
+        }
+        let valve = out.command;
+        let report = FingerTelemetry {
+            setpoint_deg: target.map_or(0.0, rad_to_deg),
+            plan_deg: rad_to_deg(out.reference.plan_angle),
+            theta_est_deg: rad_to_deg(out.estimated_angle),
+            p_ref_kpa: pa_to_kpa(out.reference.pressure),
+            p_meas_kpa: pa_to_kpa(measured_pa),
+            z1_kpa: pa_to_kpa(out.law.z1),
+            z2_kpa_per_s: pa_to_kpa(out.law.z2),
+            e_hat_kpa_per_s: pa_to_kpa(out.law.e_hat),
+            openings_k1: self.controller.realiser().openings_k1(),
+            openings_k2: self.controller.realiser().openings_k2(),
+            faults: flags,
+            mode: if self.latched != 0 {
+                mode::FAULTED
+            } else if target.is_some() {
+                mode::TRACKING
+            } else {
+                mode::VENTED
+            },
+            k1: valve.k1().into(),
+            k2: valve.k2().into(),
+            _reserved: 0,
+        };
+        (valve, report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Config, ControllerKind, SIM_CONFIG};
+    use crate::sim::plant::{FingerPlant, SimHand};
+
+    const PERIOD_NS: u64 = 200_000;
+
+    /// The simulated hand, with a switch that makes every reading NaN.
+    struct Rig {
+        hand: SimHand,
+        sensor_dead: bool,
+    }
+
+    impl ValveBank for Rig {
+        fn write(&mut self, commands: &[ValveCommand]) -> Result<(), crate::hw::HardwareError> {
+            self.hand.write(commands)
+        }
+    }
+
+    impl PressureInputs for Rig {
+        fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), crate::hw::HardwareError> {
+            self.hand.read(gauge_pa)?;
+            if self.sensor_dead {
+                gauge_pa.fill(f64::NAN);
+            }
+            Ok(())
+        }
+    }
+
+    impl Backend for Rig {
+        fn elapse(&mut self, elapsed_s: f64) {
+            self.hand.advance(elapsed_s);
+        }
+    }
+
+    fn rig(fingers: usize, queue_len: usize) -> (HandLoop<Rig>, LoopPorts) {
+        let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+        let finger = &config.fingers[0];
+        let controllers =
+            (0..fingers).map(|_| finger.controller(config.period_s(), ControllerKind::AsmcEso, 380.0)).collect();
+        let plants =
+            (0..fingers).map(|i| FingerPlant::new(config.plant.finger_params(finger, 380.0), i as u64)).collect();
+        let rig = Rig { hand: SimHand::new(plants, 20e-6), sensor_dead: false };
+        HandLoop::new(controllers, rig, 1, queue_len)
+    }
+
+    /// Runs `cycles` cycles from cycle `start`; returns the last telemetry sample.
+    fn run(hand: &mut HandLoop<Rig>, ports: &LoopPorts, start: u64, cycles: u64) -> Telemetry {
+        let mut last = None;
+        for k in start..start + cycles {
+            hand.cycle(k * PERIOD_NS, PERIOD_NS as f64 * 1e-9, LoopTiming::default());
+            while let Some(sample) = ports.telemetry.pop() {
+                last = Some(sample);
+            }
+        }
+        last.expect("telemetry every cycle")
+    }
+
+    fn angle_command(deg: f64, lease_until_ns: u64) -> FingerCommand {
+        FingerCommand { angle: Some(deg.to_radians()), lease_until_ns, clear_faults: 0 }
+    }
+
+    #[test]
+    fn fingers_start_vented_and_reach_their_angle() {
+        let (mut hand, mut ports) = rig(2, 16);
+        let t = run(&mut hand, &ports, 0, 100);
+        assert_eq!((t.finger[0].mode, t.finger[0].k1, t.finger[0].k2), (mode::VENTED, 0, 1));
+        ports.commands[1].write(angle_command(30.0, 0));
+        let t = run(&mut hand, &ports, 100, 5000);
+        assert_eq!(t.finger[0].mode, mode::VENTED);
+        assert_eq!(t.finger[1].mode, mode::TRACKING);
+        assert!((t.finger[1].theta_est_deg - 30.0).abs() < 0.3, "{}", t.finger[1].theta_est_deg);
+        assert!((hand.backend().hand.finger(1).angle().to_degrees() - 30.0).abs() < 0.3);
+        assert!(hand.backend().hand.finger(0).pressure_pa() < 1.0);
+    }
+
+    #[test]
+    fn a_lapsed_lease_vents_the_finger() {
+        let (mut hand, mut ports) = rig(1, 16);
+        ports.commands[0].write(angle_command(40.0, 600 * PERIOD_NS));
+        let t = run(&mut hand, &ports, 0, 599);
+        assert_eq!(t.finger[0].mode, mode::TRACKING);
+        let t = run(&mut hand, &ports, 599, 2);
+        assert_eq!((t.finger[0].mode, t.finger[0].k2), (mode::VENTED, 1));
+        assert_ne!(t.finger[0].faults & fault::LEASE_EXPIRED, 0);
+        run(&mut hand, &ports, 601, 5000);
+        assert!(
+            hand.backend().hand.finger(0).pressure_pa() < 2e3,
+            "still {} Pa",
+            hand.backend().hand.finger(0).pressure_pa()
+        );
+    }
+
+    #[test]
+    fn a_dead_sensor_latches_a_fault_until_it_is_cleared() {
+        let (mut hand, mut ports) = rig(1, 16);
+        ports.commands[0].write(angle_command(30.0, 0));
+        run(&mut hand, &ports, 0, 2000);
+        hand.backend.sensor_dead = true;
+        let t = run(&mut hand, &ports, 2000, 10);
+        assert_eq!((t.finger[0].mode, t.finger[0].k1, t.finger[0].k2), (mode::FAULTED, 0, 1));
+        hand.backend.sensor_dead = false;
+        let t = run(&mut hand, &ports, 2010, 500);
+        assert_eq!(t.finger[0].mode, mode::FAULTED, "the fault holds after the sensor recovers");
+        assert_ne!(t.finger[0].faults & fault::SENSOR_INVALID, 0);
+        ports.commands[0].write(FingerCommand { clear_faults: 1, ..angle_command(30.0, 0) });
+        let t = run(&mut hand, &ports, 2510, 5000);
+        assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0));
+        assert!((t.finger[0].theta_est_deg - 30.0).abs() < 0.3);
+    }
+
+    #[test]
+    fn a_full_telemetry_queue_drops_samples_and_the_loop_runs_on() {
+        let (mut hand, mut ports) = rig(1, 4);
+        ports.commands[0].write(angle_command(20.0, 0));
+        for k in 0..3000 {
+            hand.cycle(k * PERIOD_NS, PERIOD_NS as f64 * 1e-9, LoopTiming::default());
+        }
+        assert_eq!(hand.dropped(), 3000 - 4);
+        assert!((hand.backend().hand.finger(0).angle().to_degrees() - 20.0).abs() < 0.3);
+    }
+}

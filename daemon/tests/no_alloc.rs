@@ -1,0 +1,79 @@
+//! The hand loop allocates nothing once it runs: a counting global allocator watches this thread
+//! while the loop cycles with setpoints changing and telemetry being drained.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
+use softfinger::rt::hand_loop::{FingerCommand, HandLoop};
+use softfinger::sim::plant::{FingerPlant, SimHand};
+use softfinger_shared::LoopTiming;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+#[test]
+fn the_hand_loop_does_not_allocate_after_start() {
+    let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+    let period_ns = (config.period_s() * 1e9) as u64;
+    let controllers: Vec<_> =
+        config.fingers.iter().map(|f| f.controller(config.period_s(), ControllerKind::AsmcEso, 380.0)).collect();
+    let plants = config
+        .fingers
+        .iter()
+        .enumerate()
+        .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, 380.0), i as u64))
+        .collect();
+    let (mut hand, mut ports) = HandLoop::new(controllers, SimHand::new(plants, 20e-6), 1, 64);
+    for k in 0..100 {
+        hand.cycle(k * period_ns, config.period_s(), LoopTiming::default());
+    }
+
+    let before = allocations();
+    let mut drained = 0u64;
+    for k in 100..20_100u64 {
+        if k % 1000 == 0 {
+            let angle = (10.0 + (k / 1000 % 5) as f64 * 10.0).to_radians();
+            for (i, input) in ports.commands.iter_mut().enumerate() {
+                let lease = if i == 0 { (k + 500) * period_ns } else { 0 };
+                input.write(FingerCommand { angle: Some(angle), lease_until_ns: lease, clear_faults: 0 });
+            }
+        }
+        hand.cycle(k * period_ns, config.period_s(), LoopTiming::default());
+        if k % 7 == 0 {
+            while ports.telemetry.pop().is_some() {
+                drained += 1;
+            }
+        }
+    }
+    let during = allocations() - before;
+    assert!(drained > 10_000, "telemetry flowed ({drained} samples)");
+    assert!(hand.dropped() > 0 || drained >= 19_000, "the queue either drained or dropped");
+    assert_eq!(during, 0, "the loop allocated {during} times in 20 000 cycles");
+}
