@@ -1,5 +1,204 @@
-//! The client library of fingerd: hand-finger clients publish bending-angle setpoints, monitors read
-//! telemetry. A skeleton until the daemon issue defines the IPC: it only names the protocol version
-//! it will speak.
+//! The client library of fingerd: connect to a hand by instance, send setpoints and read the
+//! daemon's verdict, read the status and the telemetry.
 
-pub use softfinger_shared::PROTOCOL_VERSION;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+pub use softfinger_shared::{
+    FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, service, setpoint_kind,
+};
+
+/// Why a client call failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClientError {
+    /// No daemon serves that instance.
+    NoDaemon { instance: String, detail: String },
+    /// The daemon refused a setpoint, with its reason.
+    Refused { code: u8, reason: String },
+    /// No answer in time.
+    Timeout(String),
+    /// Bad input to the library (a finger name, an instance name).
+    Input(String),
+    /// An iceoryx2 failure.
+    Ipc(String),
+}
+
+impl std::fmt::Display for ClientError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoDaemon { instance, detail } => {
+                write!(
+                    f,
+                    "no fingerd is running on instance {instance:?} (start one with `fingerd run --instance {instance}`; {detail})"
+                )
+            }
+            Self::Refused { code, reason } => write!(f, "refused by fingerd (code {code}): {reason}"),
+            Self::Timeout(what) => write!(f, "timed out waiting for {what}"),
+            Self::Input(what) | Self::Ipc(what) => f.write_str(what),
+        }
+    }
+}
+
+impl std::error::Error for ClientError {}
+
+fn ipc(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> ClientError + '_ {
+    move |e| ClientError::Ipc(format!("{what}: {e:?}"))
+}
+
+/// A connection to one hand.
+pub struct Hand {
+    node: Node<ipc::Service>,
+    setpoints: Publisher<ipc::Service, Setpoint, ()>,
+    replies: Subscriber<ipc::Service, SetpointReply, ()>,
+    status: Subscriber<ipc::Service, Status, ()>,
+    client_id: u64,
+    sequence: u64,
+    instance: String,
+}
+
+/// CLOCK_MONOTONIC, ns: what the daemon compares setpoint timestamps with.
+pub fn monotonic_ns() -> u64 {
+    nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC)
+        .map_or(0, |t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)
+}
+
+impl Hand {
+    /// Opens the services of the daemon serving `instance`.
+    pub fn connect(instance: &str) -> Result<Self, ClientError> {
+        let config = softfinger_shared::iceoryx_config(instance).map_err(ClientError::Input)?;
+        let node = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| ipc("iceoryx2 node")(&e))?;
+        let name = |s: &str| ServiceName::new(s).map_err(|e| ipc("service name")(&e));
+        let missing =
+            |e: &dyn std::fmt::Debug| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{e:?}") };
+        let setpoints = node
+            .service_builder(&name(service::SETPOINT)?)
+            .publish_subscribe::<Setpoint>()
+            .open()
+            .map_err(|e| missing(&e))?
+            .publisher_builder()
+            .create()
+            .map_err(|e| ipc("setpoint publisher")(&e))?;
+        let replies = node
+            .service_builder(&name(service::SETPOINT_REPLY)?)
+            .publish_subscribe::<SetpointReply>()
+            .open()
+            .map_err(|e| missing(&e))?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ipc("reply subscriber")(&e))?;
+        let status = node
+            .service_builder(&name(service::STATUS)?)
+            .publish_subscribe::<Status>()
+            .open()
+            .map_err(|e| missing(&e))?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ipc("status subscriber")(&e))?;
+        let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
+        Ok(Self { node, setpoints, replies, status, client_id, sequence: 0, instance: instance.to_owned() })
+    }
+
+    pub fn client_id(&self) -> u64 {
+        self.client_id
+    }
+
+    pub fn instance(&self) -> &str {
+        &self.instance
+    }
+
+    /// Opens a telemetry stream.
+    pub fn telemetry(&self) -> Result<Subscriber<ipc::Service, Telemetry, ()>, ClientError> {
+        self.node
+            .service_builder(&ServiceName::new(service::TELEMETRY).map_err(|e| ipc("service name")(&e))?)
+            .publish_subscribe::<Telemetry>()
+            .open()
+            .map_err(|e| ClientError::NoDaemon { instance: self.instance.clone(), detail: format!("{e:?}") })?
+            .subscriber_builder()
+            .buffer_size(1024)
+            .create()
+            .map_err(|e| ipc("telemetry subscriber")(&e))
+    }
+
+    /// The latest status, waiting up to `timeout` for one.
+    pub fn status(&self, timeout: Duration) -> Result<Status, ClientError> {
+        let deadline = Instant::now() + timeout;
+        let mut latest = None;
+        loop {
+            while let Some(sample) = self.status.receive().map_err(|e| ipc("status")(&e))? {
+                latest = Some(*sample);
+            }
+            if let Some(status) = latest {
+                return Ok(status);
+            }
+            if Instant::now() >= deadline {
+                return Err(ClientError::Timeout(format!("the status of instance {:?}", self.instance)));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Sends a setpoint without waiting for the verdict; returns its sequence number.
+    pub fn send(
+        &mut self,
+        finger: &str,
+        kind: u8,
+        angle_deg: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<u64, ClientError> {
+        let finger = FingerName::new(finger).map_err(|e| ClientError::Input(e.to_string()))?;
+        self.sequence += 1;
+        let setpoint = Setpoint {
+            version: PROTOCOL_VERSION,
+            kind,
+            priority,
+            lease_ms,
+            finger,
+            client_id: self.client_id,
+            sequence: self.sequence,
+            timestamp_ns: monotonic_ns(),
+            angle_deg,
+        };
+        self.setpoints.send_copy(setpoint).map_err(|e| ipc("sending a setpoint")(&e))?;
+        Ok(self.sequence)
+    }
+
+    /// Waits up to `timeout` for the verdict on setpoint `sequence`.
+    pub fn verdict(&self, sequence: u64, timeout: Duration) -> Result<(), ClientError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            while let Some(reply) = self.replies.receive().map_err(|e| ipc("replies")(&e))? {
+                if reply.client_id == self.client_id && reply.sequence == sequence {
+                    return if reply.accepted == 1 {
+                        Ok(())
+                    } else {
+                        Err(ClientError::Refused { code: reply.reason_code, reason: reply.reason_text().to_owned() })
+                    };
+                }
+            }
+            if Instant::now() >= deadline {
+                return Err(ClientError::Timeout(format!("fingerd's verdict on setpoint {sequence}")));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Sends a setpoint and waits for its verdict.
+    pub fn command(
+        &mut self,
+        finger: &str,
+        kind: u8,
+        angle_deg: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<(), ClientError> {
+        let sequence = self.send(finger, kind, angle_deg, priority, lease_ms)?;
+        self.verdict(sequence, Duration::from_secs(1))
+    }
+}

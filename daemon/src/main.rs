@@ -1,5 +1,6 @@
-//! `fingerd`: the softfinger daemon's command line. This subcommands: `simulate` (the offline
-//! simulator), `calibrate` (fit a finger's angle map) and `check-config`.
+//! `fingerd`: the softfinger daemon's command line: `run` (the daemon; plain `fingerd` runs the built-in
+//! `config/sim.toml`), `simulate` (the offline simulator), `calibrate` (fit a finger's angle map) and
+//! `check-config`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -13,11 +14,20 @@ use softfinger::sim::{metrics, outputs, runner, scenario::Scenario};
 #[command(name = "fingerd", version, about = "Real-time control of soft pneumatic fingers")]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the daemon: the control loop of every finger and its iceoryx2 services.
+    Run {
+        /// Configuration file [default: the built-in config/sim.toml].
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Put every service under this instance name [default: $SOFTFINGER_INSTANCE, else "softfinger"].
+        #[arg(long)]
+        instance: Option<String>,
+    },
     /// Run a scenario against the simulated plant; writes DIR/<name>.csv and DIR/<name>.png and
     /// prints its metrics as one JSON line last.
     Simulate {
@@ -63,7 +73,8 @@ enum Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result = match cli.command.unwrap_or(Command::Run { config: None, instance: None }) {
+        Command::Run { config, instance } => run(config.as_deref(), instance),
         Command::Simulate { scenario, config, controller, supply_kpa, seed, out, finger } => {
             simulate(&scenario, config.as_deref(), controller, supply_kpa, seed, &out, finger.as_deref())
         }
@@ -92,11 +103,7 @@ fn simulate(
     out: &Path,
     finger_name: Option<&str>,
 ) -> Result<(), Failure> {
-    let config = match config_path {
-        Some(path) => Config::load(path),
-        None => Config::parse(SIM_CONFIG, "config/sim.toml (built in)"),
-    }
-    .map_err(|e| Failure::Input(e.to_string()))?;
+    let config = load_config(config_path)?;
     let finger = config.finger(finger_name).map_err(Failure::Input)?;
     let scenario = Scenario::resolve(scenario_name, finger).map_err(|e| Failure::Input(e.to_string()))?;
     if let Some(s) = supply_kpa
@@ -140,6 +147,23 @@ fn simulate(
     }
     println!("{json}");
     Ok(())
+}
+
+fn load_config(path: Option<&Path>) -> Result<Config, Failure> {
+    match path {
+        Some(path) => Config::load(path),
+        None => Config::parse(SIM_CONFIG, "config/sim.toml (built in)"),
+    }
+    .map_err(|e| Failure::Input(e.to_string()))
+}
+
+fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failure> {
+    let config = load_config(config_path)?;
+    let instance = instance
+        .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
+        .unwrap_or_else(|| softfinger_shared::service::DEFAULT_INSTANCE.to_owned());
+    softfinger_shared::iceoryx_config(&instance).map_err(Failure::Input)?;
+    softfinger::daemon::run::run(&config, &instance).map_err(Failure::Runtime)
 }
 
 fn calibrate_table(path: &Path) -> Result<(), Failure> {

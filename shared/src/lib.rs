@@ -64,7 +64,7 @@ pub mod setpoint_kind {
     pub const CLEAR_FAULT: u8 = 3;
 }
 
-/// A client's command for one finger (service `<instance>/setpoint`, many publishers).
+/// A client's command for one finger (service `setpoint`, many publishers).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("softfinger::Setpoint")]
@@ -100,8 +100,8 @@ pub mod refusal {
     pub const FAULTED: u8 = 9;
 }
 
-/// The daemon's verdict on one setpoint (service `<instance>/setpoint_reply`; a client reads the
-/// replies that carry its `client_id`).
+/// The daemon's verdict on one setpoint (service `setpoint_reply`; a client reads the replies
+/// that carry its `client_id`).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("softfinger::SetpointReply")]
@@ -195,7 +195,7 @@ pub struct LoopTiming {
     pub overruns: u64,
 }
 
-/// One sample of the whole hand (service `<instance>/telemetry`, one publisher).
+/// One sample of the whole hand (service `telemetry`, one publisher).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("softfinger::Telemetry")]
@@ -233,8 +233,8 @@ pub struct FingerStatus {
     pub _reserved: [u8; 2],
 }
 
-/// The hand's configuration, state and loop statistics (service `<instance>/status`, one publisher,
-/// the latest kept for late subscribers).
+/// The hand's configuration, state and loop statistics (service `status`, one publisher, the
+/// latest kept for late subscribers).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("softfinger::Status")]
@@ -254,7 +254,7 @@ pub struct Status {
     pub finger: [FingerStatus; MAX_FINGERS],
 }
 
-/// Event ids on `<instance>/events`.
+/// Event ids on the service `events`.
 pub mod event {
     /// A finger latched a fault; read the status for which.
     pub const FAULT: usize = 1;
@@ -264,7 +264,7 @@ pub mod event {
     pub const SHUTDOWN: usize = 3;
 }
 
-/// Service names, under an instance name.
+/// Service names (each instance has its own iceoryx2 prefix, see `iceoryx_config`).
 pub mod service {
     pub const SETPOINT: &str = "setpoint";
     pub const SETPOINT_REPLY: &str = "setpoint_reply";
@@ -274,11 +274,24 @@ pub mod service {
 
     /// The instance a daemon or client uses when none is named.
     pub const DEFAULT_INSTANCE: &str = "softfinger";
+}
 
-    /// `<instance>/<service>`.
-    pub fn name(instance: &str, service: &str) -> String {
-        format!("{instance}/{service}")
+/// The iceoryx2 configuration of an instance: every service of one daemon, and of the clients that
+/// speak to it, lives under a prefix of its own in /dev/shm, so that several daemons and test runs
+/// share a machine without seeing each other.
+pub fn iceoryx_config(instance: &str) -> Result<iceoryx2::config::Config, String> {
+    let valid = !instance.is_empty()
+        && instance.len() <= 32
+        && instance.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if !valid {
+        return Err(format!("instance {instance:?} must be 1 to 32 ASCII letters, digits, '_' or '-'"));
     }
+    let mut config = iceoryx2::config::Config::default();
+    config.global.prefix = <iceoryx2::prelude::FileName as iceoryx2::prelude::SemanticString<_>>::new(
+        format!("sf_{instance}_").as_bytes(),
+    )
+    .map_err(|e| format!("instance {instance:?}: {e:?}"))?;
+    Ok(config)
 }
 
 #[cfg(test)]
@@ -299,6 +312,13 @@ mod tests {
     fn text_fields_cut_at_character_boundaries() {
         let field: [u8; 4] = text_field("aéé");
         assert_eq!(&field, b"a\xc3\xa9\0");
+    }
+
+    #[test]
+    fn instances_are_checked() {
+        assert!(iceoryx_config("test_1-a").is_ok());
+        assert!(iceoryx_config("").is_err());
+        assert!(iceoryx_config("a/b").is_err());
     }
 
     #[test]

@@ -33,11 +33,19 @@ pub struct Config {
 #[serde(deny_unknown_fields, default)]
 pub struct LoopConfig {
     pub rate_hz: f64,
+    /// SCHED_FIFO priority of the loop thread.
+    pub priority: u8,
+    /// A CPU to pin the loop thread to.
+    pub cpu: Option<usize>,
+    /// Refuse to run when SCHED_FIFO or mlockall is refused (else warn and run on).
+    pub require_real_time: bool,
+    /// Publish telemetry every this many cycles.
+    pub telemetry_decimation: u32,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        Self { rate_hz: 5000.0 }
+        Self { rate_hz: 5000.0, priority: 80, cpu: None, require_real_time: false, telemetry_decimation: 1 }
     }
 }
 

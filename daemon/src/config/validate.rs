@@ -34,6 +34,27 @@ impl Config {
     pub(super) fn validate(&self) -> Result<(), Failure> {
         let rate = self.control_loop.rate_hz;
         within("loop.rate_hz".into(), rate, 100.0, 50_000.0)?;
+        let l = &self.control_loop;
+        if !(1..=99).contains(&l.priority) {
+            return Err(("loop.priority".into(), format!("must lie in [1, 99], got {}", l.priority)));
+        }
+        if let Some(cpu) = l.cpu
+            && cpu >= 1024
+        {
+            return Err(("loop.cpu".into(), format!("must be a CPU number below 1024, got {cpu}")));
+        }
+        if !(1..=100_000).contains(&l.telemetry_decimation) {
+            return Err((
+                "loop.telemetry_decimation".into(),
+                format!("must lie in [1, 100000], got {}", l.telemetry_decimation),
+            ));
+        }
+        if self.fingers.len() > softfinger_shared::MAX_FINGERS {
+            return Err((
+                "finger".into(),
+                format!("at most {} fingers per hand, got {}", softfinger_shared::MAX_FINGERS, self.fingers.len()),
+            ));
+        }
         positive("supply.pressure_kpa".into(), self.supply.pressure_kpa)?;
         let p = &self.plant;
         within("plant.step_us".into(), p.step_us, 0.1, 1e6 / rate)?;

@@ -1,3 +1,5 @@
 //! The daemon's non-real-time side: setpoint arbitration (and, with the comms thread, iceoryx2).
 
 pub mod arbiter;
+pub mod comms;
+pub mod run;

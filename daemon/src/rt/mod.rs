@@ -4,3 +4,4 @@
 pub mod clock;
 pub mod hand_loop;
 pub mod schedule;
+pub mod thread;

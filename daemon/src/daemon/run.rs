@@ -1,0 +1,129 @@
+//! `fingerd run`: the loop thread, the comms thread (this one) and the shutdown. SIGTERM and SIGINT
+//! raise a flag; the comms thread sees it within a millisecond, the loop vents every finger and
+//! closes every valve, and the daemon exits 0.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use softfinger_shared::{FingerName, FingerStatus, mode};
+
+use crate::config::Config;
+use crate::daemon::arbiter::{Arbiter, FingerLimits};
+use crate::daemon::comms::{self, StatusTemplate};
+use crate::rt::clock::{Clock, MonotonicClock};
+use crate::rt::hand_loop::HandLoop;
+use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
+use crate::sim::plant::{FingerPlant, SimHand};
+
+static SIGNALLED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: nix::libc::c_int) {
+    SIGNALLED.store(true, Ordering::Relaxed);
+}
+
+fn install_signal_handlers() -> Result<(), String> {
+    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
+    let action = SigAction::new(SigHandler::Handler(on_signal), SaFlags::empty(), SigSet::empty());
+    for signal in [Signal::SIGTERM, Signal::SIGINT] {
+        // Safety: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe { sigaction(signal, &action) }.map_err(|e| format!("installing the {signal} handler: {}", e.desc()))?;
+    }
+    Ok(())
+}
+
+/// Runs the hand of `config` on the simulated plant under `instance` until SIGTERM or SIGINT.
+pub fn run(config: &Config, instance: &str) -> Result<(), String> {
+    install_signal_handlers()?;
+    let period_s = config.period_s();
+    let supply = config.supply.pressure_kpa;
+    let controllers = config.fingers.iter().map(|f| f.controller(period_s, f.controller.law, supply)).collect();
+    let plants = config
+        .fingers
+        .iter()
+        .enumerate()
+        .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, supply), i as u64 + 1))
+        .collect();
+    let backend = SimHand::new(plants, config.plant.step_us * 1e-6);
+    let (hand, mut loop_ports) =
+        HandLoop::new(controllers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
+    let ports = comms::create(instance)?;
+
+    let (stop, mut stats_in, mut stats_out) = loop_channels();
+    let settings =
+        RealTimeSettings { priority: config.control_loop.priority, cpu: config.control_loop.cpu, lock_memory: true };
+    let (report_tx, report_rx) = std::sync::mpsc::channel();
+    let period_ns = (period_s * 1e9).round() as u64;
+    let loop_stop = std::sync::Arc::clone(&stop);
+    let loop_thread = std::thread::Builder::new()
+        .name("fingerd-loop".into())
+        .spawn(move || {
+            let _ = report_tx.send(make_real_time(&settings));
+            run_loop(hand, &MonotonicClock, period_ns, &loop_stop, &mut stats_in);
+        })
+        .map_err(|e| format!("starting the loop thread: {e}"))?;
+    let report = report_rx.recv().map_err(|_| "the loop thread died at start".to_owned())?;
+    for refused in [&report.fifo_refused, &report.mlock_refused, &report.affinity_refused].into_iter().flatten() {
+        eprintln!("fingerd: warning: real time refused: {refused}");
+    }
+    if config.control_loop.require_real_time && !report.real_time() {
+        stop.store(true, Ordering::Relaxed);
+        let _ = loop_thread.join();
+        return Err("loop.require_real_time is set and real time was refused (see the warnings above)".into());
+    }
+
+    let limits = config
+        .fingers
+        .iter()
+        .map(|f| FingerLimits {
+            name: f.name.clone(),
+            min_angle_deg: f.limits.min_angle_deg,
+            max_angle_deg: f.limits.max_angle_deg,
+        })
+        .collect();
+    let mut arbiter = Arbiter::new(limits);
+    let template = StatusTemplate {
+        rate_hz: config.control_loop.rate_hz,
+        real_time: report.real_time(),
+        fingers: config
+            .fingers
+            .iter()
+            .map(|f| FingerStatus {
+                name: FingerName::new(&f.name).expect("finger names are validated with the configuration"),
+                min_angle_deg: f.limits.min_angle_deg,
+                max_angle_deg: f.limits.max_angle_deg,
+                max_pressure_kpa: f.limits.max_pressure_kpa,
+                setpoint_deg: 0.0,
+                owner_client_id: 0,
+                lease_left_ms: 0,
+                setpoints_accepted: 0,
+                setpoints_refused: 0,
+                faults: 0,
+                mode: mode::VENTED,
+                owner_priority: 0,
+                _reserved: [0; 2],
+            })
+            .collect(),
+    };
+    let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
+    eprintln!(
+        "fingerd: instance {instance:?}: {} finger(s) {names:?} at {} Hz on the simulated plant{}",
+        names.len(),
+        config.control_loop.rate_hz,
+        if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }
+    );
+    let clock = MonotonicClock;
+    let started = clock.now_ns();
+    let counters = comms::serve(&ports, &mut arbiter, &mut loop_ports, &mut stats_out, &template, &clock, &SIGNALLED);
+    stop.store(true, Ordering::Relaxed);
+    loop_thread.join().map_err(|_| "the loop thread panicked".to_owned())?;
+    let stats = *stats_out.read();
+    eprintln!(
+        "fingerd: stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} send errors",
+        (clock.now_ns() - started) as f64 * 1e-9,
+        stats.cycles,
+        stats.overruns,
+        stats.max_wake_latency_ns / 1000,
+        stats.telemetry_dropped,
+        counters.send_errors,
+    );
+    Ok(())
+}
