@@ -39,13 +39,23 @@ impl Daemon {
         }
     }
 
-    fn terminate(mut self) -> (std::process::ExitStatus, Duration, String) {
+    fn terminate(&mut self) -> (std::process::ExitStatus, Duration, String) {
         let started = Instant::now();
         kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM).unwrap();
         let status = self.child.wait().unwrap();
         let mut log = String::new();
         std::io::Read::read_to_string(self.child.stderr.as_mut().unwrap(), &mut log).unwrap();
         (status, started.elapsed(), log)
+    }
+}
+
+impl Drop for Daemon {
+    /// A failed test must not leave its daemon running.
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
     }
 }
 
@@ -58,7 +68,7 @@ fn refusal_code(result: Result<(), ClientError>) -> u8 {
 
 #[test]
 fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
-    let daemon = Daemon::start("reach");
+    let mut daemon = Daemon::start("reach");
     let mut hand = daemon.connect();
     let telemetry = hand.telemetry().unwrap();
     hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).expect("a valid setpoint is accepted");
