@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 pub use softfinger_shared::{
     FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, service, setpoint_kind,
 };
@@ -47,6 +48,19 @@ fn ipc(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> ClientError + '_ {
     move |e| ClientError::Ipc(format!("{what}: {e:?}"))
 }
 
+/// Opens one of the daemon's publish-subscribe services; a missing one means no daemon.
+fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    instance: &str,
+) -> Result<PortFactory<ipc::Service, T, ()>, ClientError> {
+    let service_name = ServiceName::new(name).map_err(|e| ipc("service name")(&e))?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .open()
+        .map_err(|e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{name}: {e:?}") })
+}
+
 /// A connection to one hand.
 pub struct Hand {
     node: Node<ipc::Service>,
@@ -73,30 +87,15 @@ impl Hand {
             .config(&config)
             .create::<ipc::Service>()
             .map_err(|e| ipc("iceoryx2 node")(&e))?;
-        let name = |s: &str| ServiceName::new(s).map_err(|e| ipc("service name")(&e));
-        let missing =
-            |e: &dyn std::fmt::Debug| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{e:?}") };
-        let setpoints = node
-            .service_builder(&name(service::SETPOINT)?)
-            .publish_subscribe::<Setpoint>()
-            .open()
-            .map_err(|e| missing(&e))?
+        let setpoints = open::<Setpoint>(&node, service::SETPOINT, instance)?
             .publisher_builder()
             .create()
             .map_err(|e| ipc("setpoint publisher")(&e))?;
-        let replies = node
-            .service_builder(&name(service::SETPOINT_REPLY)?)
-            .publish_subscribe::<SetpointReply>()
-            .open()
-            .map_err(|e| missing(&e))?
+        let replies = open::<SetpointReply>(&node, service::SETPOINT_REPLY, instance)?
             .subscriber_builder()
             .create()
             .map_err(|e| ipc("reply subscriber")(&e))?;
-        let status = node
-            .service_builder(&name(service::STATUS)?)
-            .publish_subscribe::<Status>()
-            .open()
-            .map_err(|e| missing(&e))?
+        let status = open::<Status>(&node, service::STATUS, instance)?
             .subscriber_builder()
             .create()
             .map_err(|e| ipc("status subscriber")(&e))?;
@@ -114,11 +113,7 @@ impl Hand {
 
     /// Opens a telemetry stream.
     pub fn telemetry(&self) -> Result<Subscriber<ipc::Service, Telemetry, ()>, ClientError> {
-        self.node
-            .service_builder(&ServiceName::new(service::TELEMETRY).map_err(|e| ipc("service name")(&e))?)
-            .publish_subscribe::<Telemetry>()
-            .open()
-            .map_err(|e| ClientError::NoDaemon { instance: self.instance.clone(), detail: format!("{e:?}") })?
+        open::<Telemetry>(&self.node, service::TELEMETRY, &self.instance)?
             .subscriber_builder()
             .buffer_size(1024)
             .create()
