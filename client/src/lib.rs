@@ -197,3 +197,67 @@ impl Hand {
         self.verdict(sequence, Duration::from_secs(1))
     }
 }
+
+impl Hand {
+    /// Drains the replies for this client and returns the first refusal among them, if any.
+    pub fn refusals(&self) -> Result<Option<ClientError>, ClientError> {
+        let mut refused = None;
+        while let Some(reply) = self.replies.receive().map_err(|e| ipc("replies")(&e))? {
+            if reply.client_id == self.client_id && reply.accepted == 0 && refused.is_none() {
+                refused =
+                    Some(ClientError::Refused { code: reply.reason_code, reason: reply.reason_text().to_owned() });
+            }
+        }
+        Ok(refused)
+    }
+}
+
+/// Streams a finger's angle under a lease: every `send` is a setpoint with the lease, and the lease
+/// is renewed at least every quarter of it, so that the finger stays the client's while it streams
+/// and falls to its safe action within one lease when the client stops (or dies).
+pub struct Stream<'a> {
+    hand: &'a mut Hand,
+    finger: String,
+    priority: u8,
+    lease_ms: u32,
+    last_sent: Instant,
+    angle_deg: f64,
+}
+
+impl<'a> Stream<'a> {
+    /// Starts streaming: the first setpoint's verdict is awaited, so a refusal is seen at once.
+    pub fn start(
+        hand: &'a mut Hand,
+        finger: &str,
+        angle_deg: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<Self, ClientError> {
+        hand.command(finger, setpoint_kind::ANGLE, angle_deg, priority, lease_ms)?;
+        Ok(Self { hand, finger: finger.to_owned(), priority, lease_ms, last_sent: Instant::now(), angle_deg })
+    }
+
+    /// Sends a new angle (and renews the lease); a refusal of an earlier one surfaces here.
+    pub fn send(&mut self, angle_deg: f64) -> Result<(), ClientError> {
+        if let Some(refused) = self.hand.refusals()? {
+            return Err(refused);
+        }
+        self.angle_deg = angle_deg;
+        self.hand.send(&self.finger, setpoint_kind::ANGLE, angle_deg, self.priority, self.lease_ms)?;
+        self.last_sent = Instant::now();
+        Ok(())
+    }
+
+    /// Renews the lease if a quarter of it has passed since the last setpoint.
+    pub fn keep_alive(&mut self) -> Result<(), ClientError> {
+        if self.last_sent.elapsed() >= Duration::from_millis(u64::from(self.lease_ms) / 4) {
+            self.send(self.angle_deg)?;
+        }
+        Ok(())
+    }
+
+    /// Gives the finger up: it goes to its safe action (vent).
+    pub fn release(self) -> Result<(), ClientError> {
+        self.hand.command(&self.finger, setpoint_kind::RELEASE, 0.0, self.priority, 0)
+    }
+}

@@ -1,6 +1,9 @@
 //! `fingerd run` on the simulated hand, through real iceoryx2 shared memory, each test under an
-//! instance of its own: a setpoint reaches its angle, bad setpoints are refused while the daemon
-//! runs on, and SIGTERM vents the hand and exits 0.
+//! instance of its own: setpoints reach their angles (one client, three at once), bad setpoints are
+//! refused while the daemon runs on, priorities and leases arbitrate a finger, a SIGKILLed streaming
+//! client's finger vents, a subscriber that never reads costs the others nothing, SIGTERM vents the
+//! hand and exits 0, and a SIGKILLed daemon restarts on its instance. Timeouts here only bound a
+//! test that would otherwise hang; figures come from the benchmarks.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -17,7 +20,10 @@ struct Daemon {
 
 impl Daemon {
     fn start(tag: &str) -> Self {
-        let instance = format!("t{}_{tag}", std::process::id());
+        Self::start_on(format!("t{}_{tag}", std::process::id()))
+    }
+
+    fn start_on(instance: String) -> Self {
         let child = Command::new(env!("CARGO_BIN_EXE_fingerd"))
             .args(["run", "--instance", &instance])
             .stdout(Stdio::null())
@@ -98,4 +104,160 @@ fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
     eprintln!("SIGTERM to exit: {took:?}");
     assert!(exit.success(), "fingerd exited {exit:?}: {log}");
     assert!(log.contains("every finger vented"), "{log}");
+}
+
+/// Reads telemetry until `done` holds for `samples` samples in a row.
+fn hold_until(
+    telemetry: &iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        softfinger_shared::Telemetry,
+        (),
+    >,
+    samples: u32,
+    what: &str,
+    done: impl Fn(&softfinger_shared::Telemetry) -> bool,
+) -> softfinger_shared::Telemetry {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut run = 0;
+    loop {
+        assert!(Instant::now() < deadline, "never: {what}");
+        while let Some(sample) = telemetry.receive().unwrap() {
+            run = if done(&sample) { run + 1 } else { 0 };
+            if run >= samples {
+                return *sample;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn near(sample: &softfinger_shared::Telemetry, finger: usize, angle: f64) -> bool {
+    let f = &sample.finger[finger];
+    f.mode == mode::TRACKING && (f.theta_est_deg - angle).abs() < 0.5
+}
+
+#[test]
+fn three_clients_drive_three_fingers_at_once() {
+    let daemon = Daemon::start("three");
+    let observer = daemon.connect();
+    let telemetry = observer.telemetry().unwrap();
+    let instance = daemon.instance.clone();
+    let clients: Vec<_> = [("thumb", 20.0), ("middle", 45.0), ("little", 60.0)]
+        .into_iter()
+        .map(|(finger, angle)| {
+            let instance = instance.clone();
+            std::thread::spawn(move || {
+                let mut hand = Hand::connect(&instance).unwrap();
+                hand.command(finger, setpoint_kind::ANGLE, angle, 1, 0).unwrap();
+            })
+        })
+        .collect();
+    for client in clients {
+        client.join().unwrap();
+    }
+    hold_until(&telemetry, 200, "thumb 20°, middle 45°, little 60°", |s| {
+        near(s, 0, 20.0) && near(s, 2, 45.0) && near(s, 4, 60.0) && s.finger[1].mode == mode::VENTED
+    });
+}
+
+#[test]
+fn priority_and_lease_arbitrate_one_finger() {
+    let daemon = Daemon::start("arbitrate");
+    let mut high = daemon.connect();
+    let mut low = daemon.connect();
+    let telemetry = high.telemetry().unwrap();
+    high.command("ring", setpoint_kind::ANGLE, 40.0, 5, 300).unwrap();
+    assert_eq!(refusal_code(low.command("ring", setpoint_kind::ANGLE, 10.0, 2, 0)), refusal::LOWER_PRIORITY);
+    // The high-priority client stops renewing: once its lease ends the finger vents and is free.
+    hold_until(&telemetry, 1, "ring vented at the lease's end", |s| {
+        s.finger[3].mode == mode::VENTED && s.finger[3].faults & softfinger_shared::fault::LEASE_EXPIRED != 0
+    });
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while let Err(e) = low.command("ring", setpoint_kind::ANGLE, 10.0, 2, 0) {
+        assert!(Instant::now() < deadline, "the lower priority never got the finger: {e}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    hold_until(&telemetry, 200, "ring at the lower priority's 10°", |s| near(s, 3, 10.0));
+}
+
+#[test]
+fn a_killed_streaming_client_lets_its_finger_vent() {
+    let daemon = Daemon::start("killed");
+    let hand = daemon.connect();
+    let telemetry = hand.telemetry().unwrap();
+    // The streaming client is this test binary again, running `streaming_client_process` below.
+    let mut client = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "streaming_client_process", "--nocapture"])
+        .env(STREAM_INSTANCE, &daemon.instance)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the client process starts");
+    hold_until(&telemetry, 100, "index tracking the stream", |s| s.finger[1].mode == mode::TRACKING);
+    let killed = Instant::now();
+    client.kill().unwrap();
+    client.wait().unwrap();
+    let vented = hold_until(&telemetry, 1, "index vented after the client died", |s| s.finger[1].mode == mode::VENTED);
+    eprintln!("vented {:?} after SIGKILL (lease 250 ms)", killed.elapsed());
+    assert_ne!(vented.finger[1].faults & softfinger_shared::fault::LEASE_EXPIRED, 0, "it was the lease that ended");
+}
+
+const STREAM_INSTANCE: &str = "SOFTFINGER_TEST_STREAM_INSTANCE";
+
+/// Not a test of its own: when `a_killed_streaming_client_lets_its_finger_vent` starts this binary
+/// with `STREAM_INSTANCE` set, it streams a sine to `index` under a 250 ms lease until killed.
+#[test]
+fn streaming_client_process() {
+    let Ok(instance) = std::env::var(STREAM_INSTANCE) else { return };
+    let mut hand = Hand::connect(&instance).unwrap();
+    let mut stream = softfinger_client::Stream::start(&mut hand, "index", 30.0, 1, 250).unwrap();
+    let start = Instant::now();
+    loop {
+        let t = start.elapsed().as_secs_f64();
+        stream.send(30.0 + 5.0 * (std::f64::consts::PI * t).sin()).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn a_subscriber_that_never_reads_costs_the_others_nothing() {
+    let daemon = Daemon::start("stalled");
+    let hand = daemon.connect();
+    let _stalled = hand.telemetry().unwrap();
+    let reader = hand.telemetry().unwrap();
+    let mut last = None;
+    let mut received = 0u64;
+    let mut lost = 0u64;
+    let until = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < until {
+        while let Some(sample) = reader.receive().unwrap() {
+            if let Some(previous) = last {
+                lost += sample.cycle - previous - 1;
+            }
+            last = Some(sample.cycle);
+            received += 1;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    eprintln!("received {received} samples, lost {lost}, with a stalled subscriber beside");
+    assert!(received > 1000, "only {received} samples in 2 s");
+    assert_eq!(lost, 0);
+    let status = hand.status(Duration::from_secs(2)).unwrap();
+    assert_eq!(status.telemetry_dropped, 0, "the loop never dropped a sample");
+}
+
+#[test]
+fn a_sigkilled_daemon_restarts_on_its_instance() {
+    let mut first = Daemon::start("restart");
+    let instance = first.instance.clone();
+    first.connect();
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+    let mut second = Daemon::start_on(instance);
+    let mut hand = second.connect();
+    hand.command("thumb", setpoint_kind::ANGLE, 25.0, 1, 0).expect("the restarted daemon serves");
+    let telemetry = hand.telemetry().unwrap();
+    hold_until(&telemetry, 100, "thumb at 25° after the restart", |s| near(s, 0, 25.0));
+    let (exit, _, log) = second.terminate();
+    assert!(exit.success(), "{log}");
 }

@@ -1,10 +1,10 @@
 //! `fingerctl`: the command-line client of fingerd, built on the client library.
 
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand};
-use softfinger_client::{ClientError, Hand, Status, setpoint_kind};
+use softfinger_client::{ClientError, Hand, Status, Stream, setpoint_kind};
 
 #[derive(Parser)]
 #[command(name = "fingerctl", version, about = "Command-line client of fingerd")]
@@ -38,6 +38,101 @@ enum Command {
     },
     /// Clear FINGER's latched faults.
     ClearFault { finger: String },
+    /// Step FINGER through angles A1,A2,… holding each DWELL seconds (streamed under a lease).
+    Step {
+        finger: String,
+        /// Angles, degrees, comma-separated.
+        #[arg(value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
+        angles_deg: Vec<f64>,
+        #[arg(long)]
+        dwell_s: f64,
+        #[command(flatten)]
+        lease: LeaseArgs,
+    },
+    /// Stream a sine B + A·sin(2π·F·t) to FINGER for D seconds (under a lease).
+    Sine {
+        finger: String,
+        #[arg(long, allow_negative_numbers = true)]
+        bias_deg: f64,
+        #[arg(long, allow_negative_numbers = true)]
+        amp_deg: f64,
+        #[arg(long)]
+        freq_hz: f64,
+        #[arg(long)]
+        duration_s: f64,
+        #[command(flatten)]
+        lease: LeaseArgs,
+    },
+    /// Record every finger's telemetry for S seconds to a CSV file.
+    Record {
+        #[arg(long)]
+        duration_s: f64,
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
+    /// A live view of every finger (Ctrl-C to leave).
+    Monitor {
+        /// Refreshes per second.
+        #[arg(long, default_value_t = 5.0)]
+        rate_hz: f64,
+    },
+}
+
+#[derive(clap::Args)]
+struct LeaseArgs {
+    #[arg(long, default_value_t = 1)]
+    priority: u8,
+    /// Lease of the streamed setpoints, ms (at most 250).
+    #[arg(long, default_value_t = 250)]
+    lease_ms: u32,
+    /// Setpoints per second while streaming.
+    #[arg(long, default_value_t = 500.0)]
+    stream_hz: f64,
+}
+
+impl LeaseArgs {
+    fn check(&self) -> Result<(), ClientError> {
+        if !(1..=250).contains(&self.lease_ms) {
+            return Err(ClientError::Input(format!("--lease-ms must lie in [1, 250], got {}", self.lease_ms)));
+        }
+        if !(self.stream_hz.is_finite() && (1.0..=5000.0).contains(&self.stream_hz)) {
+            return Err(ClientError::Input(format!("--stream-hz must lie in [1, 5000], got {}", self.stream_hz)));
+        }
+        Ok(())
+    }
+}
+
+fn positive(name: &str, value: f64) -> Result<(), ClientError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ClientError::Input(format!("{name} must be a finite number > 0, got {value}")))
+    }
+}
+
+/// Streams `angle(t)` for `duration_s`, then releases the finger.
+fn stream(
+    hand: &mut Hand,
+    finger: &str,
+    lease: &LeaseArgs,
+    duration_s: f64,
+    angle: impl Fn(f64) -> f64,
+) -> Result<(), ClientError> {
+    lease.check()?;
+    let start = Instant::now();
+    let mut stream = Stream::start(hand, finger, angle(0.0), lease.priority, lease.lease_ms)?;
+    let tick = Duration::from_secs_f64(1.0 / lease.stream_hz);
+    let mut next = start + tick;
+    loop {
+        let t = start.elapsed().as_secs_f64();
+        if t >= duration_s {
+            break;
+        }
+        stream.send(angle(t))?;
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+        next += tick;
+    }
+    stream.release()
 }
 
 fn main() -> ExitCode {
@@ -86,6 +181,131 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             names.iter().try_for_each(|f| hand.command(f, setpoint_kind::VENT, 0.0, 255, 0))
         }
         Command::ClearFault { finger } => hand.command(&finger, setpoint_kind::CLEAR_FAULT, 0.0, 255, 0),
+        Command::Step { finger, angles_deg, dwell_s, lease } => {
+            positive("--dwell-s", dwell_s)?;
+            if angles_deg.is_empty() {
+                return Err(ClientError::Input("give at least one angle".into()));
+            }
+            let total = dwell_s * angles_deg.len() as f64;
+            stream(&mut hand, &finger, &lease, total, |t| {
+                angles_deg[((t / dwell_s) as usize).min(angles_deg.len() - 1)]
+            })
+        }
+        Command::Sine { finger, bias_deg, amp_deg, freq_hz, duration_s, lease } => {
+            positive("--duration-s", duration_s)?;
+            positive("--freq-hz", freq_hz)?;
+            if !(bias_deg.is_finite() && amp_deg.is_finite()) {
+                return Err(ClientError::Input("--bias-deg and --amp-deg must be finite".into()));
+            }
+            stream(&mut hand, &finger, &lease, duration_s, |t| {
+                bias_deg + amp_deg * (2.0 * std::f64::consts::PI * freq_hz * t).sin()
+            })
+        }
+        Command::Record { duration_s, out } => {
+            positive("--duration-s", duration_s)?;
+            record(&hand, duration_s, &out)
+        }
+        Command::Monitor { rate_hz } => {
+            positive("--rate-hz", rate_hz)?;
+            monitor(&hand, rate_hz)
+        }
+    }
+}
+
+/// The CSV columns of `record`: the finger, then the simulate CSV's columns that a real hand has.
+const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle";
+
+fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), ClientError> {
+    use std::io::Write;
+    let telemetry = hand.telemetry()?;
+    let status = hand.status(Duration::from_secs(1))?;
+    let names: Vec<String> = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
+    let file = std::fs::File::create(out).map_err(|e| ClientError::Input(format!("{}: {e}", out.display())))?;
+    let mut csv = std::io::BufWriter::new(file);
+    let io = |e: std::io::Error| ClientError::Ipc(format!("{}: {e}", out.display()));
+    writeln!(csv, "{RECORD_HEADER}").map_err(io)?;
+    let start = Instant::now();
+    let mut t0 = None;
+    let mut rows = 0u64;
+    while start.elapsed().as_secs_f64() < duration_s {
+        while let Some(sample) = telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))? {
+            let t0 = *t0.get_or_insert(sample.t_ns);
+            let t_s = sample.t_ns.saturating_sub(t0) as f64 * 1e-9;
+            for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count)).enumerate() {
+                let name = names.get(i).map_or("?", String::as_str);
+                writeln!(
+                    csv,
+                    "{name},{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    f.setpoint_deg,
+                    f.theta_est_deg,
+                    f.p_ref_kpa,
+                    f.p_meas_kpa,
+                    f.k1,
+                    f.k2,
+                    f.plan_deg,
+                    f.z1_kpa,
+                    f.z2_kpa_per_s,
+                    f.e_hat_kpa_per_s,
+                    f.mode,
+                    f.faults,
+                    sample.cycle
+                )
+                .map_err(io)?;
+                rows += 1;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    csv.flush().map_err(io)?;
+    eprintln!("fingerctl: wrote {rows} rows to {}", out.display());
+    Ok(())
+}
+
+fn monitor(hand: &Hand, rate_hz: f64) -> Result<(), ClientError> {
+    let telemetry = hand.telemetry()?;
+    let status = hand.status(Duration::from_secs(1))?;
+    let names: Vec<String> = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
+    loop {
+        std::thread::sleep(Duration::from_secs_f64(1.0 / rate_hz));
+        let mut latest = None;
+        while let Some(sample) = telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))? {
+            latest = Some(*sample);
+        }
+        let Some(sample) = latest else { continue };
+        print!("\x1b[2J\x1b[H");
+        println!(
+            "cycle {}  wake-up latency {:.0} µs  execution {:.0} µs  overruns {}",
+            sample.cycle,
+            sample.timing.wake_latency_ns as f64 / 1e3,
+            sample.timing.execution_ns as f64 / 1e3,
+            sample.timing.overruns
+        );
+        println!(
+            "{:<8} {:>9} {:>9} {:>9} {:>9} {:>4} {:>8} {:>6}",
+            "finger", "set°", "est°", "p_ref", "p_meas", "K1K2", "mode", "faults"
+        );
+        for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count)).enumerate() {
+            println!(
+                "{:<8} {:>9.2} {:>9.2} {:>9.1} {:>9.1} {:>3}{} {:>8} {:>6}",
+                names.get(i).map_or("?", String::as_str),
+                f.setpoint_deg,
+                f.theta_est_deg,
+                f.p_ref_kpa,
+                f.p_meas_kpa,
+                f.k1,
+                f.k2,
+                mode_name(f.mode),
+                f.faults
+            );
+        }
+    }
+}
+
+fn mode_name(mode: u8) -> &'static str {
+    match mode {
+        0 => "vented",
+        1 => "tracking",
+        _ => "faulted",
     }
 }
 
@@ -102,7 +322,7 @@ fn status_json(status: &Status) -> serde_json::Value {
                 "max_angle_deg": f.max_angle_deg,
                 "max_pressure_kpa": f.max_pressure_kpa,
                 "setpoint_deg": f.setpoint_deg,
-                "mode": match f.mode { 0 => "vented", 1 => "tracking", _ => "faulted" },
+                "mode": mode_name(f.mode),
                 "faults": f.faults,
                 "owner_client_id": f.owner_client_id,
                 "owner_priority": f.owner_priority,
@@ -143,11 +363,7 @@ fn print_status(status: &Status) {
             f.setpoint_deg,
             f.min_angle_deg,
             f.max_angle_deg,
-            match f.mode {
-                0 => "vented",
-                1 => "tracking",
-                _ => "faulted",
-            },
+            mode_name(f.mode),
             f.faults,
             if f.owner_client_id == 0 { "-".to_owned() } else { format!("{:#x}", f.owner_client_id) },
         );

@@ -46,6 +46,9 @@ pub enum Verdict {
 struct FingerState {
     limits: FingerLimits,
     owner: Option<Owner>,
+    /// The lease that ended and vented the finger (0: none), kept in the vent command so that the
+    /// loop keeps reporting why the finger is vented until a client commands it again.
+    lapsed_lease_ns: u64,
     clear_faults: u64,
     accepted: u64,
     refused: u64,
@@ -59,7 +62,9 @@ impl FingerState {
                 lease_until_ns: o.lease_until_ns,
                 clear_faults: self.clear_faults,
             },
-            None => FingerCommand { clear_faults: self.clear_faults, ..FingerCommand::VENT },
+            None => {
+                FingerCommand { angle: None, lease_until_ns: self.lapsed_lease_ns, clear_faults: self.clear_faults }
+            }
         }
     }
 }
@@ -83,7 +88,14 @@ impl Arbiter {
     pub fn new(fingers: Vec<FingerLimits>) -> Self {
         let fingers = fingers
             .into_iter()
-            .map(|limits| FingerState { limits, owner: None, clear_faults: 0, accepted: 0, refused: 0 })
+            .map(|limits| FingerState {
+                limits,
+                owner: None,
+                lapsed_lease_ns: 0,
+                clear_faults: 0,
+                accepted: 0,
+                refused: 0,
+            })
             .collect();
         Self { fingers, last_sequence: HashMap::new() }
     }
@@ -103,6 +115,9 @@ impl Arbiter {
             Verdict::Accepted => {
                 finger.accepted += 1;
                 self.last_sequence.insert(setpoint.client_id, setpoint.sequence);
+                if setpoint.kind != setpoint_kind::CLEAR_FAULT {
+                    finger.lapsed_lease_ns = 0;
+                }
                 let lease_until_ns =
                     if setpoint.lease_ms == 0 { 0 } else { now_ns + u64::from(setpoint.lease_ms) * 1_000_000 };
                 match setpoint.kind {
@@ -198,11 +213,10 @@ impl Arbiter {
     /// Frees the fingers whose owner's lease ended by `now_ns`; returns the commands that changed.
     pub fn expire(&mut self, now_ns: u64) -> impl Iterator<Item = (usize, FingerCommand)> + '_ {
         self.fingers.iter_mut().enumerate().filter_map(move |(i, f)| {
-            let lapsed = f.owner.is_some_and(|o| o.lease_until_ns != 0 && now_ns >= o.lease_until_ns);
-            lapsed.then(|| {
-                f.owner = None;
-                (i, f.command())
-            })
+            let lapsed = f.owner.filter(|o| o.lease_until_ns != 0 && now_ns >= o.lease_until_ns)?;
+            f.owner = None;
+            f.lapsed_lease_ns = lapsed.lease_until_ns;
+            Some((i, f.command()))
         })
     }
 
@@ -289,7 +303,9 @@ mod tests {
         let low = Setpoint { priority: 2, ..setpoint(2, 1, 10.0) };
         assert_eq!(code(&a.submit(&low, NOW + 1_000).0), refusal::LOWER_PRIORITY);
         let lapsed: Vec<_> = a.expire(NOW + 250_000_000).collect();
-        assert_eq!(lapsed, [(0, FingerCommand::VENT)], "the lease ran out: the finger is freed and vented");
+        let vent = FingerCommand { lease_until_ns: NOW + 250_000_000, ..FingerCommand::VENT };
+        assert_eq!(lapsed, [(0, vent)], "the lease ran out: the finger is freed and vented, saying why");
+        assert!(a.expire(NOW + 300_000_000).next().is_none(), "once");
         assert_eq!(a.submit(&Setpoint { sequence: 2, ..low }, NOW + 250_000_001).0, Verdict::Accepted);
         let higher = Setpoint { priority: 9, ..setpoint(3, 1, 60.0) };
         assert_eq!(a.submit(&higher, NOW + 300_000_000).0, Verdict::Accepted, "a higher priority takes over");
