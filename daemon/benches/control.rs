@@ -20,7 +20,7 @@ fn controller_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("controller_step");
     for law in [ControllerKind::AsmcEso, ControllerKind::Hysteresis] {
         let mut controller = finger.controller(config.period_s(), law, config.supply.pressure_kpa);
-        controller.set_setpoint(30f64.to_radians());
+        controller.set_setpoint(30f64.to_radians(), 0.0);
         // Warm up onto the hold at 30° (about 159 kPa) with a measurement that wanders around it.
         let mut k = 0u64;
         let mut measurement = move || {

@@ -62,7 +62,12 @@ fn the_hand_loop_does_not_allocate_after_start() {
             let angle = (10.0 + (k / 1000 % 5) as f64 * 10.0).to_radians();
             for (i, input) in ports.commands.iter_mut().enumerate() {
                 let lease = if i == 0 { (k + 500) * period_ns } else { 0 };
-                input.write(FingerCommand { angle: Some(angle), lease_until_ns: lease, clear_faults: 0 });
+                input.write(FingerCommand {
+                    angle: Some(angle),
+                    lease_until_ns: lease,
+                    clear_faults: 0,
+                    stamp_ns: k * period_ns,
+                });
             }
         }
         hand.cycle(k * period_ns, config.period_s(), LoopTiming::default());

@@ -55,7 +55,7 @@ proptest! {
         let mut measured = [0.0];
         let mut k = 0;
         for &(angle_deg, periods) in &setpoints {
-            controller.set_setpoint(angle_deg.to_radians());
+            controller.set_setpoint(angle_deg.to_radians(), hand.now_s());
             for _ in 0..periods {
                 hand.read(&mut measured).unwrap();
                 let reading = match readings[k % readings.len()] {

@@ -62,9 +62,10 @@ impl FingerController {
         Self { map, shaper, law, realiser, pressure_limit_pa, replan: false }
     }
 
-    /// The angle setpoint (rad). Limits are checked where setpoints enter (config, IPC).
-    pub fn set_setpoint(&mut self, angle: f64) {
-        self.shaper.set_setpoint(angle);
+    /// The angle setpoint (rad), computed by its source at `stamp_s`. Limits are checked where
+    /// setpoints enter (config, IPC).
+    pub fn set_setpoint(&mut self, angle: f64, stamp_s: f64) {
+        self.shaper.set_setpoint(angle, stamp_s);
     }
 
     pub fn realiser(&self) -> &ValveRealiser {

@@ -7,5 +7,6 @@ pub mod finger_controller;
 pub mod hysteresis;
 pub mod input_shaper;
 pub mod reference;
+pub mod setpoint_stream;
 pub mod valve_command;
 pub mod valve_realiser;

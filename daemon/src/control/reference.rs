@@ -2,8 +2,8 @@
 //!
 //! The finger bends as an underdamped second-order system driven by the static angle θ_s(p) of the
 //! chamber pressure, so the reference is designed in θ_s and then mapped to pressure:
-//! - Setpoint motion the valves can follow (a sine, a slow ramp: less than one period's worth of
-//!   valve flow per period) is inverted through the finger model,
+//! - Setpoint motion the valves can follow (a sine, a slow ramp, streamed at any update rate; see
+//!   `setpoint_stream`) is inverted through the finger model,
 //!   θ_s = θ + (2ζ/ωn)·θ̇ + θ̈/ωn², so the finger tracks it without the finger's own lag.
 //! - A jump is the part that cannot be followed. The jumps' running sum J is rate-limited to what
 //!   the valves can deliver at the current reference pressure (the ISO 6358 model times a margin),
@@ -15,6 +15,7 @@
 //! - The plan — the angle the finger model reaches when driven by θ_s — is reported alongside.
 
 use crate::control::input_shaper::{InputShaper, ShaperKind};
+use crate::control::setpoint_stream::SetpointStream;
 use crate::control::valve_command::ValveCommand;
 use crate::model::angle_map::AngleMap;
 use crate::model::finger::{FingerDynamics, FingerState};
@@ -51,10 +52,9 @@ pub struct ReferenceShaper {
     params: ShaperParams,
     period_s: f64,
     setpoint: f64,
-    previous_setpoint: f64,
-    setpoint_rate: f64,
-    /// Sum of the setpoint's jumps, rad, and its rate-limited version.
-    jumps: f64,
+    setpoint_stamp_s: f64,
+    stream: SetpointStream,
+    /// The rate-limited sum of the setpoint's jumps, rad.
     jumps_limited: f64,
     shaper: InputShaper,
     plan: FingerState,
@@ -79,9 +79,8 @@ impl ReferenceShaper {
             params,
             period_s,
             setpoint: 0.0,
-            previous_setpoint: 0.0,
-            setpoint_rate: 0.0,
-            jumps: 0.0,
+            setpoint_stamp_s: 0.0,
+            stream: SetpointStream::default(),
             jumps_limited: 0.0,
             shaper: InputShaper::new(params.shaper, finger, period_s),
             plan: FingerState::default(),
@@ -89,16 +88,16 @@ impl ReferenceShaper {
         }
     }
 
-    /// The angle setpoint (rad) from now on.
-    pub fn set_setpoint(&mut self, angle: f64) {
+    /// The angle setpoint (rad) from now on, as its source computed it at `stamp_s` (any clock that
+    /// counts seconds; only differences matter).
+    pub fn set_setpoint(&mut self, angle: f64, stamp_s: f64) {
         self.setpoint = angle;
+        self.setpoint_stamp_s = stamp_s;
     }
 
     /// Restarts the plan at rest at the finger's current (estimated) angle, e.g. after a vent.
     pub fn restart_at(&mut self, angle: f64) {
-        self.previous_setpoint = self.setpoint;
-        self.setpoint_rate = 0.0;
-        self.jumps = self.setpoint;
+        self.stream.restart(self.setpoint);
         self.jumps_limited = angle;
         self.shaper.reset(angle);
         self.plan = FingerState { angle, rate: 0.0 };
@@ -109,26 +108,15 @@ impl ReferenceShaper {
     pub fn step(&mut self) -> Reference {
         let h = self.period_s;
         let (rate_up, rate_down) = self.trackable_rates();
-        let change = self.setpoint - self.previous_setpoint;
-        self.previous_setpoint = self.setpoint;
-        let old_rate = self.setpoint_rate;
-        if change > rate_up * h || change < -rate_down * h {
-            self.jumps += change;
-            self.setpoint_rate = 0.0;
-        } else {
-            self.setpoint_rate = change / h;
-        }
-        let setpoint_accel = (self.setpoint_rate - old_rate) / h;
-        let followed = self.setpoint - self.jumps;
-
-        let gap = self.jumps - self.jumps_limited;
+        let split = self.stream.step(self.setpoint, self.setpoint_stamp_s, h, rate_up, rate_down);
+        let gap = split.jumps - self.jumps_limited;
         let max_move = if gap > 0.0 { rate_up * h } else { rate_down * h };
         self.jumps_limited += gap.clamp(-max_move, max_move);
         let shaped_jumps = self.shaper.step(self.jumps_limited);
 
         let wn = self.finger.natural_frequency;
-        let inversion = 2.0 * self.finger.damping / wn * self.setpoint_rate + setpoint_accel / (wn * wn);
-        let static_angle = shaped_jumps + followed + inversion;
+        let inversion = 2.0 * self.finger.damping / wn * split.rate + split.accel / (wn * wn);
+        let static_angle = shaped_jumps + split.followed + inversion;
         self.finger.step(&mut self.plan, static_angle, h);
         let pressure = self.map.pressure(static_angle).min(self.params.max_pressure_pa);
         let pressure_rate = (pressure - self.pressure) / h;
@@ -165,7 +153,7 @@ mod tests {
     #[test]
     fn a_step_plan_is_monotone_and_ends_at_rest_without_overshoot() {
         let mut s = shaper();
-        s.set_setpoint(50f64.to_radians());
+        s.set_setpoint(50f64.to_radians(), 0.0);
         let mut last = Reference::default();
         let mut peak: f64 = 0.0;
         for _ in 0..5000 {
@@ -183,7 +171,7 @@ mod tests {
     fn the_pressure_reference_never_asks_more_than_the_valves_give() {
         let mut s = shaper();
         for target in [60.0, 5.0, 40.0, 0.0] {
-            s.set_setpoint(f64::to_radians(target));
+            s.set_setpoint(f64::to_radians(target), 0.0);
             for _ in 0..3000 {
                 let p = s.pressure;
                 let fill = s.b_hat * s.valves.flow(ValveCommand::Fill, p);
@@ -191,6 +179,33 @@ mod tests {
                 assert!(r.pressure_rate <= fill * 1.01 + 1.0, "rate {} > fill {}", r.pressure_rate, fill);
             }
         }
+    }
+
+    #[test]
+    fn a_sine_streamed_every_ten_periods_is_planned_as_well_as_one_sampled_every_period() {
+        let w = 2.0 * std::f64::consts::PI * 0.625;
+        let angle = |t: f64| f64::to_radians(30.0 + 20.0 * (w * t).sin());
+        let rms = |every: u32| {
+            let mut s = shaper();
+            s.restart_at(angle(0.0));
+            let (mut sq, mut n) = (0.0, 0);
+            let mut held = (angle(0.0), 0.0);
+            for k in 0..20_000u32 {
+                let t = f64::from(k) * 2e-4;
+                if k % every == 0 {
+                    held = (angle(t), t);
+                }
+                s.set_setpoint(held.0, held.1);
+                let r = s.step();
+                if t > 1.0 {
+                    sq += (r.plan_angle - angle(t)).powi(2);
+                    n += 1;
+                }
+            }
+            (sq / f64::from(n)).sqrt().to_degrees()
+        };
+        let (each, streamed) = (rms(1), rms(10));
+        assert!(each < 0.02 && streamed < 0.02, "every period {each}°, every ten {streamed}°");
     }
 
     #[test]
@@ -202,7 +217,7 @@ mod tests {
         let mut worst: f64 = 0.0;
         for k in 0..10_000 {
             let t = k as f64 * 2e-4;
-            s.set_setpoint(angle(t));
+            s.set_setpoint(angle(t), t);
             let r = s.step();
             if t > 0.5 {
                 worst = worst.max((r.plan_angle - angle(t)).abs());

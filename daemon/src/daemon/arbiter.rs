@@ -29,6 +29,8 @@ pub struct FingerLimits {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Owner {
     pub client_id: u64,
+    /// The client's timestamp of its setpoint, ns.
+    pub stamp_ns: u64,
     pub priority: u8,
     /// 0: no lease.
     pub lease_until_ns: u64,
@@ -61,10 +63,14 @@ impl FingerState {
                 angle: Some(o.angle_deg.to_radians()),
                 lease_until_ns: o.lease_until_ns,
                 clear_faults: self.clear_faults,
+                stamp_ns: o.stamp_ns,
             },
-            None => {
-                FingerCommand { angle: None, lease_until_ns: self.lapsed_lease_ns, clear_faults: self.clear_faults }
-            }
+            None => FingerCommand {
+                angle: None,
+                lease_until_ns: self.lapsed_lease_ns,
+                clear_faults: self.clear_faults,
+                stamp_ns: 0,
+            },
         }
     }
 }
@@ -124,6 +130,7 @@ impl Arbiter {
                     setpoint_kind::ANGLE => {
                         finger.owner = Some(Owner {
                             client_id: setpoint.client_id,
+                            stamp_ns: setpoint.timestamp_ns,
                             priority: setpoint.priority,
                             lease_until_ns,
                             angle_deg: setpoint.angle_deg,

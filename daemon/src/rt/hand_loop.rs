@@ -25,11 +25,13 @@ pub struct FingerCommand {
     pub lease_until_ns: u64,
     /// Raised by one each time the client asks to clear the finger's latched faults.
     pub clear_faults: u64,
+    /// When the client computed the angle (its CLOCK_MONOTONIC), ns.
+    pub stamp_ns: u64,
 }
 
 impl FingerCommand {
     /// Vent, without a lease: the start and the safe action.
-    pub const VENT: Self = Self { angle: None, lease_until_ns: 0, clear_faults: 0 };
+    pub const VENT: Self = Self { angle: None, lease_until_ns: 0, clear_faults: 0, stamp_ns: 0 };
 }
 
 /// The hardware of a hand: valves and sensors, and for a simulated hand the passing of time.
@@ -171,7 +173,7 @@ impl FingerSlot {
         let target = if lapsed || self.latched != 0 { None } else { command.angle };
         let out = match target {
             Some(angle) => {
-                self.controller.set_setpoint(angle);
+                self.controller.set_setpoint(angle, command.stamp_ns as f64 * 1e-9);
                 self.controller.step(measured_pa)
             }
             None => {
@@ -282,7 +284,7 @@ mod tests {
     }
 
     fn angle_command(deg: f64, lease_until_ns: u64) -> FingerCommand {
-        FingerCommand { angle: Some(deg.to_radians()), lease_until_ns, clear_faults: 0 }
+        FingerCommand { angle: Some(deg.to_radians()), lease_until_ns, clear_faults: 0, stamp_ns: 0 }
     }
 
     #[test]

@@ -74,7 +74,7 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
             leaks_opened += 1;
         }
         let setpoint_deg = scenario.angle_deg_at(t);
-        controller.set_setpoint(setpoint_deg.to_radians());
+        controller.set_setpoint(setpoint_deg.to_radians(), t);
         // The simulated backend cannot fail: a wrong channel count is a programming error here.
         hand.read(&mut measured).expect("one pressure channel per simulated finger");
         let out = controller.step(measured[0]);
