@@ -158,6 +158,8 @@ fn load_config(path: Option<&Path>) -> Result<Config, Failure> {
 }
 
 fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failure> {
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    tracing_subscriber::fmt().with_writer(std::io::stderr).with_target(false).with_ansi(ansi).init();
     let config = load_config(config_path)?;
     let instance = instance
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())

@@ -16,6 +16,7 @@ use softfinger_shared::{
 };
 
 use crate::daemon::arbiter::{Arbiter, Verdict};
+use crate::daemon::housekeeping::Report;
 use crate::rt::clock::Clock;
 use crate::rt::hand_loop::LoopPorts;
 use crate::rt::thread::StatsOutput;
@@ -129,18 +130,24 @@ pub struct CommsCounters {
     pub receive_errors: u64,
 }
 
+/// What the comms thread works with besides its ports.
+pub struct Hand<'a> {
+    pub arbiter: &'a mut Arbiter,
+    /// The loop's ends of the exchange.
+    pub loop_ports: &'a mut LoopPorts,
+    pub stats: &'a mut StatsOutput,
+    pub template: &'a StatusTemplate,
+    /// To the housekeeping thread.
+    pub log: &'a std::sync::mpsc::Sender<Report>,
+}
+
 /// Serves until `stop` is raised.
-pub fn serve<C: Clock>(
-    ports: &Ports,
-    arbiter: &mut Arbiter,
-    loop_ports: &mut LoopPorts,
-    stats: &mut StatsOutput,
-    template: &StatusTemplate,
-    clock: &C,
-    stop: &AtomicBool,
-) -> CommsCounters {
+pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBool) -> CommsCounters {
+    let Hand { arbiter, loop_ports, stats, template, log } = hand;
     let mut counters = CommsCounters::default();
     let mut last_status_ns = 0;
+    let mut last_stats_log_ns = clock.now_ns();
+    let mut owners = [0u64; MAX_FINGERS];
     let mut faults = [0u32; MAX_FINGERS];
     let mut modes = [0u8; MAX_FINGERS];
     let mut setpoints_deg = [0f64; MAX_FINGERS];
@@ -156,7 +163,14 @@ pub fn serve<C: Clock>(
                     }
                     let (accepted, code, reason) = match &verdict {
                         Verdict::Accepted => (1, refusal::NONE, String::new()),
-                        Verdict::Refused { code, reason } => (0, *code, reason.clone()),
+                        Verdict::Refused { code, reason } => {
+                            let _ = log.send(Report::Refused {
+                                finger: setpoint.finger.as_str().to_owned(),
+                                client_id: setpoint.client_id,
+                                reason: reason.clone(),
+                            });
+                            (0, *code, reason.clone())
+                        }
                     };
                     let reply = SetpointReply {
                         version: PROTOCOL_VERSION,
@@ -188,6 +202,10 @@ pub fn serve<C: Clock>(
                 let f = &sample.finger[i];
                 let latched = f.faults & fault::SENSOR_INVALID;
                 fault_rose |= latched & !faults[i] != 0;
+                if latched != faults[i] & fault::SENSOR_INVALID {
+                    let finger = template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
+                    let _ = log.send(Report::Faults { finger, flags: latched });
+                }
                 faults[i] = f.faults;
                 modes[i] = f.mode;
                 setpoints_deg[i] = f.setpoint_deg;
@@ -198,6 +216,17 @@ pub fn serve<C: Clock>(
         }
         if fault_rose && ports.events.notify_with_custom_event_id(EventId::new(event::FAULT)).is_err() {
             counters.send_errors += 1;
+        }
+        for (i, base) in template.fingers.iter().enumerate() {
+            let owner = arbiter.report(i).owner.map_or(0, |o| o.client_id);
+            if owner != owners[i] {
+                owners[i] = owner;
+                let _ = log.send(Report::Owner { finger: base.name.as_str().to_owned(), client_id: owner });
+            }
+        }
+        if now.saturating_sub(last_stats_log_ns) >= 10_000_000_000 {
+            last_stats_log_ns = now;
+            let _ = log.send(Report::Stats(*stats.read()));
         }
         if now.saturating_sub(last_status_ns) >= 100_000_000 {
             last_status_ns = now;

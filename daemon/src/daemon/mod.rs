@@ -2,4 +2,5 @@
 
 pub mod arbiter;
 pub mod comms;
+pub mod housekeeping;
 pub mod run;

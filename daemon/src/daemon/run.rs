@@ -9,6 +9,7 @@ use softfinger_shared::{FingerName, FingerStatus, mode};
 use crate::config::Config;
 use crate::daemon::arbiter::{Arbiter, FingerLimits};
 use crate::daemon::comms::{self, StatusTemplate};
+use crate::daemon::housekeeping;
 use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::hand_loop::HandLoop;
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
@@ -62,7 +63,7 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
         .map_err(|e| format!("starting the loop thread: {e}"))?;
     let report = report_rx.recv().map_err(|_| "the loop thread died at start".to_owned())?;
     for refused in [&report.fifo_refused, &report.mlock_refused, &report.affinity_refused].into_iter().flatten() {
-        eprintln!("fingerd: warning: real time refused: {refused}");
+        tracing::warn!("real time refused: {refused}");
     }
     if config.control_loop.require_real_time && !report.real_time() {
         stop.store(true, Ordering::Relaxed);
@@ -104,20 +105,30 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
             .collect(),
     };
     let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
-    eprintln!(
-        "fingerd: instance {instance:?}: {} finger(s) {names:?} at {} Hz on the simulated plant{}",
+    tracing::info!(
+        "instance {instance:?}: {} finger(s) {names:?} at {} Hz on the simulated plant{}",
         names.len(),
         config.control_loop.rate_hz,
         if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }
     );
+    let (log, housekeeper) = housekeeping::spawn().map_err(|e| format!("starting the housekeeping thread: {e}"))?;
     let clock = MonotonicClock;
     let started = clock.now_ns();
-    let counters = comms::serve(&ports, &mut arbiter, &mut loop_ports, &mut stats_out, &template, &clock, &SIGNALLED);
+    let hand = comms::Hand {
+        arbiter: &mut arbiter,
+        loop_ports: &mut loop_ports,
+        stats: &mut stats_out,
+        template: &template,
+        log: &log,
+    };
+    let counters = comms::serve(&ports, hand, &clock, &SIGNALLED);
+    drop(log);
+    let _ = housekeeper.join();
     stop.store(true, Ordering::Relaxed);
     loop_thread.join().map_err(|_| "the loop thread panicked".to_owned())?;
     let stats = *stats_out.read();
-    eprintln!(
-        "fingerd: stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} send errors",
+    tracing::info!(
+        "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} send errors",
         (clock.now_ns() - started) as f64 * 1e-9,
         stats.cycles,
         stats.overruns,
