@@ -100,7 +100,30 @@ impl Hand {
             .create()
             .map_err(|e| ipc("status subscriber")(&e))?;
         let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
-        Ok(Self { node, setpoints, replies, status, client_id, sequence: 0, instance: instance.to_owned() })
+        let hand = Self { node, setpoints, replies, status, client_id, sequence: 0, instance: instance.to_owned() };
+        hand.wait_alive(Duration::from_millis(800))?;
+        Ok(hand)
+    }
+
+    /// Waits for a status newer than the one the service kept: the services of a daemon that was
+    /// killed can outlive it, and only a live daemon publishes a new status (ten times a second).
+    fn wait_alive(&self, timeout: Duration) -> Result<(), ClientError> {
+        let deadline = Instant::now() + timeout;
+        let mut first_cycles = None;
+        while Instant::now() < deadline {
+            while let Some(sample) = self.status.receive().map_err(|e| ipc("status")(&e))? {
+                match first_cycles {
+                    None => first_cycles = Some(sample.cycles),
+                    Some(first) if sample.cycles > first => return Ok(()),
+                    Some(_) => {}
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Err(ClientError::NoDaemon {
+            instance: self.instance.clone(),
+            detail: "its services exist but no daemon publishes a status (a killed daemon's leftovers?)".into(),
+        })
     }
 
     pub fn client_id(&self) -> u64 {

@@ -36,9 +36,22 @@ pub struct Ports {
     events: Notifier<ipc::Service>,
 }
 
-/// Creates the services of `instance` (removing what a dead daemon of the same instance left).
+/// Removes what dead processes (a SIGKILLed daemon or client) of this instance left behind.
+fn remove_stale_resources(config: &iceoryx2::config::Config) {
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
+/// Creates the services of `instance` with the daemon's QoS, after removing what dead processes of
+/// the instance left. A service that outlived its daemon because a client still holds it is opened
+/// again with the same QoS (only the daemon ever creates them, so the QoS always agree).
 pub fn create(instance: &str) -> Result<Ports, String> {
     let config = iceoryx_config(instance)?;
+    remove_stale_resources(&config);
     let node = NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .config(&config)
@@ -53,7 +66,7 @@ pub fn create(instance: &str) -> Result<Ports, String> {
         .subscriber_max_buffer_size(256)
         .history_size(0)
         .enable_safe_overflow(true)
-        .create()
+        .open_or_create()
         .map_err(|e| failure(service::SETPOINT, instance, e))?;
     let reply_service = node
         .service_builder(&name(service::SETPOINT_REPLY)?)
@@ -63,7 +76,7 @@ pub fn create(instance: &str) -> Result<Ports, String> {
         .subscriber_max_buffer_size(64)
         .history_size(0)
         .enable_safe_overflow(true)
-        .create()
+        .open_or_create()
         .map_err(|e| failure(service::SETPOINT_REPLY, instance, e))?;
     let telemetry_service = node
         .service_builder(&name(service::TELEMETRY)?)
@@ -73,7 +86,7 @@ pub fn create(instance: &str) -> Result<Ports, String> {
         .subscriber_max_buffer_size(1024)
         .history_size(0)
         .enable_safe_overflow(true)
-        .create()
+        .open_or_create()
         .map_err(|e| failure(service::TELEMETRY, instance, e))?;
     let status_service = node
         .service_builder(&name(service::STATUS)?)
@@ -83,14 +96,14 @@ pub fn create(instance: &str) -> Result<Ports, String> {
         .subscriber_max_buffer_size(4)
         .history_size(1)
         .enable_safe_overflow(true)
-        .create()
+        .open_or_create()
         .map_err(|e| failure(service::STATUS, instance, e))?;
     let event_service = node
         .service_builder(&name(service::EVENTS)?)
         .event()
         .max_notifiers(1)
         .max_listeners(MAX_SUBSCRIBERS)
-        .create()
+        .open_or_create()
         .map_err(|e| failure(service::EVENTS, instance, e))?;
     Ok(Ports {
         setpoints: setpoint_service
