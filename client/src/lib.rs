@@ -143,6 +143,22 @@ impl Hand {
             .map_err(|e| ipc("telemetry subscriber")(&e))
     }
 
+    /// Opens the daemon's event service: wait for faults, status changes and shutdown instead of
+    /// polling.
+    pub fn events(&self) -> Result<Events, ClientError> {
+        let name = ServiceName::new(service::EVENTS).map_err(|e| ipc("service name")(&e))?;
+        let listener = self
+            .node
+            .service_builder(&name)
+            .event()
+            .open()
+            .map_err(|e| ClientError::NoDaemon { instance: self.instance.clone(), detail: format!("events: {e:?}") })?
+            .listener_builder()
+            .create()
+            .map_err(|e| ipc("event listener")(&e))?;
+        Ok(Events { listener })
+    }
+
     /// The latest status, waiting up to `timeout` for one.
     pub fn status(&self, timeout: Duration) -> Result<Status, ClientError> {
         let deadline = Instant::now() + timeout;
@@ -232,6 +248,22 @@ impl Hand {
             }
         }
         Ok(refused)
+    }
+}
+
+/// The daemon's events (`softfinger_shared::event`).
+pub struct Events {
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+}
+
+impl Events {
+    /// Waits up to `timeout` for events; returns the ids that arrived (empty on timeout).
+    pub fn wait(&self, timeout: Duration) -> Result<Vec<usize>, ClientError> {
+        let mut ids = Vec::new();
+        self.listener
+            .timed_wait(|activation| ids.push(activation.id.as_value()), timeout)
+            .map_err(|e| ipc("events")(&e))?;
+        Ok(ids)
     }
 }
 

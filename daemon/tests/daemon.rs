@@ -77,7 +77,14 @@ fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
     let mut daemon = Daemon::start("reach");
     let mut hand = daemon.connect();
     let telemetry = hand.telemetry().unwrap();
+    let events = hand.events().unwrap();
     hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).expect("a valid setpoint is accepted");
+    let mut ids = Vec::new();
+    let until = Instant::now() + Duration::from_secs(10);
+    while !ids.contains(&softfinger_shared::event::STATUS) && Instant::now() < until {
+        ids.extend(events.wait(Duration::from_millis(100)).unwrap());
+    }
+    assert!(ids.contains(&softfinger_shared::event::STATUS), "the new owner raised a status event: {ids:?}");
 
     assert_eq!(refusal_code(hand.command("index", setpoint_kind::ANGLE, f64::NAN, 1, 0)), refusal::NOT_A_NUMBER);
     assert_eq!(refusal_code(hand.command("index", setpoint_kind::ANGLE, f64::INFINITY, 1, 0)), refusal::NOT_A_NUMBER);
@@ -104,6 +111,8 @@ fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
     eprintln!("SIGTERM to exit: {took:?}");
     assert!(exit.success(), "fingerd exited {exit:?}: {log}");
     assert!(log.contains("every finger vented"), "{log}");
+    let ids = events.wait(Duration::from_millis(500)).unwrap();
+    assert!(ids.contains(&softfinger_shared::event::SHUTDOWN), "a shutdown event: {ids:?}");
 }
 
 /// Reads telemetry until `done` holds for `samples` samples in a row.

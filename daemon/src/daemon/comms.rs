@@ -235,6 +235,9 @@ pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBo
             if owner != owners[i] {
                 owners[i] = owner;
                 let _ = log.send(Report::Owner { finger: base.name.as_str().to_owned(), client_id: owner });
+                if ports.events.notify_with_custom_event_id(EventId::new(event::STATUS)).is_err() {
+                    counters.send_errors += 1;
+                }
             }
         }
         if now.saturating_sub(last_stats_log_ns) >= 10_000_000_000 {
