@@ -316,3 +316,91 @@ impl<'a> Stream<'a> {
         self.hand.command(&self.finger, setpoint_kind::RELEASE, 0.0, self.priority, 0)
     }
 }
+
+/// A finger held under a lease that a thread of its own renews while the handle lives: the finger
+/// stays the client's as long as the handle exists (and the process with it), and goes to its safe
+/// action within one lease when it does not. Dropping the handle releases the finger (it vents).
+pub struct LeasedFinger {
+    angle_bits: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    failure: std::sync::Arc<std::sync::Mutex<Option<ClientError>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl LeasedFinger {
+    /// Takes `finger` to `angle_deg` at `priority` under a lease of `lease_ms`; fails at once if the
+    /// daemon refuses the first setpoint.
+    pub fn hold(
+        instance: &str,
+        finger: &str,
+        angle_deg: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<Self, ClientError> {
+        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+        use std::sync::{Arc, Mutex};
+        let angle_bits = Arc::new(AtomicU64::new(angle_deg.to_bits()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let failure = Arc::new(Mutex::new(None));
+        let (started_tx, started_rx) = std::sync::mpsc::channel();
+        let (instance, finger) = (instance.to_owned(), finger.to_owned());
+        let (bits, halt, failed) = (Arc::clone(&angle_bits), Arc::clone(&stop), Arc::clone(&failure));
+        let thread = std::thread::Builder::new()
+            .name(format!("lease-{finger}"))
+            .spawn(move || {
+                // iceoryx2 ports stay on the thread that made them.
+                let mut hand = match Hand::connect(&instance) {
+                    Ok(hand) => hand,
+                    Err(e) => return drop(started_tx.send(Err(e))),
+                };
+                let mut stream = match Stream::start(
+                    &mut hand,
+                    &finger,
+                    f64::from_bits(bits.load(Ordering::Relaxed)),
+                    priority,
+                    lease_ms,
+                ) {
+                    Ok(stream) => stream,
+                    Err(e) => return drop(started_tx.send(Err(e))),
+                };
+                let _ = started_tx.send(Ok(()));
+                let mut sent = stream.angle_deg;
+                while !halt.load(Ordering::Relaxed) {
+                    let angle = f64::from_bits(bits.load(Ordering::Relaxed));
+                    let result = if angle == sent { stream.keep_alive() } else { stream.send(angle) };
+                    sent = angle;
+                    if let Err(e) = result {
+                        *failed.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                        return;
+                    }
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                let _ = stream.release();
+            })
+            .map_err(|e| ClientError::Ipc(format!("starting the lease thread: {e}")))?;
+        match started_rx.recv() {
+            Ok(Ok(())) => Ok(Self { angle_bits, stop, failure, thread: Some(thread) }),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(ClientError::Ipc("the lease thread died at start".into())),
+        }
+    }
+
+    /// A new angle for the finger.
+    pub fn set(&self, angle_deg: f64) {
+        self.angle_bits.store(angle_deg.to_bits(), std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// Why the renewal stopped (a refusal, a lost daemon), if it did.
+    pub fn failure(&self) -> Option<ClientError> {
+        self.failure.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+}
+
+impl Drop for LeasedFinger {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}

@@ -270,3 +270,89 @@ fn a_sigkilled_daemon_restarts_on_its_instance() {
     let (exit, _, log) = second.terminate();
     assert!(exit.success(), "{log}");
 }
+
+#[test]
+fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
+    use iceoryx2::prelude::*;
+    use softfinger_shared::{FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, service};
+
+    let daemon = Daemon::start("raw");
+    let hand = daemon.connect();
+    let config = softfinger_shared::iceoryx_config(&daemon.instance).unwrap();
+    let node = NodeBuilder::new().config(&config).create::<ipc::Service>().unwrap();
+    let publisher = node
+        .service_builder(&ServiceName::new(service::SETPOINT).unwrap())
+        .publish_subscribe::<Setpoint>()
+        .open()
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let replies = node
+        .service_builder(&ServiceName::new(service::SETPOINT_REPLY).unwrap())
+        .publish_subscribe::<SetpointReply>()
+        .open()
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let now = softfinger_client::monotonic_ns();
+    let base = Setpoint {
+        version: PROTOCOL_VERSION,
+        kind: setpoint_kind::ANGLE,
+        priority: 1,
+        lease_ms: 0,
+        finger: FingerName::new("ring").unwrap(),
+        client_id: 0xfeed,
+        sequence: 1,
+        timestamp_ns: now,
+        angle_deg: 20.0,
+    };
+    let cases = [
+        (base, refusal::NONE),
+        (Setpoint { angle_deg: 25.0, ..base }, refusal::STALE_SEQUENCE),
+        (Setpoint { sequence: 2, version: 99, ..base }, refusal::WRONG_VERSION),
+        (Setpoint { sequence: 3, timestamp_ns: now - 5_000_000_000, ..base }, refusal::STALE_TIMESTAMP),
+        (Setpoint { sequence: 4, kind: 77, ..base }, refusal::UNKNOWN_KIND),
+    ];
+    for (setpoint, expected) in cases {
+        publisher.send_copy(setpoint).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let reply = loop {
+            assert!(Instant::now() < deadline, "no reply to {setpoint:?}");
+            if let Some(reply) = replies.receive().unwrap()
+                && reply.client_id == setpoint.client_id
+                && reply.sequence == setpoint.sequence
+            {
+                break *reply;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        assert_eq!(reply.reason_code, expected, "{setpoint:?}: {}", reply.reason_text());
+    }
+    let status = hand.status(Duration::from_secs(2)).unwrap();
+    assert_eq!(status.finger[3].setpoints_accepted, 1);
+    assert!(status.finger[3].setpoints_refused >= 4);
+}
+
+#[test]
+fn a_leased_handle_keeps_its_finger_while_it_lives_and_releases_it_when_dropped() {
+    let daemon = Daemon::start("leased");
+    let hand = daemon.connect();
+    let telemetry = hand.telemetry().unwrap();
+    let held = softfinger_client::LeasedFinger::hold(&daemon.instance, "middle", 35.0, 1, 100).unwrap();
+    hold_until(&telemetry, 200, "middle at 35°", |s| near(s, 2, 35.0));
+    // Ten leases long: the handle's thread renews it.
+    let until = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < until {
+        while let Some(sample) = telemetry.receive().unwrap() {
+            assert_eq!(sample.finger[2].mode, mode::TRACKING, "the lease lapsed while the handle lived");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    held.set(20.0);
+    hold_until(&telemetry, 200, "middle at 20°", |s| near(s, 2, 20.0));
+    assert!(held.failure().is_none());
+    drop(held);
+    hold_until(&telemetry, 1, "middle released and vented", |s| s.finger[2].mode == mode::VENTED);
+}
