@@ -5,7 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
-use softfinger::rt::hand_loop::{FingerCommand, HandLoop};
+use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, SafeAction, Target};
 use softfinger::sim::plant::{FingerPlant, SimHand};
 use softfinger_shared::LoopTiming;
 
@@ -42,8 +42,14 @@ fn allocations() -> u64 {
 fn the_hand_loop_does_not_allocate_after_start() {
     let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
     let period_ns = (config.period_s() * 1e9) as u64;
-    let controllers: Vec<_> =
-        config.fingers.iter().map(|f| f.controller(config.period_s(), ControllerKind::AsmcEso, 380.0)).collect();
+    let controllers: Vec<_> = config
+        .fingers
+        .iter()
+        .map(|f| LoopFinger {
+            controller: f.controller(config.period_s(), ControllerKind::AsmcEso, 380.0),
+            safe_action: SafeAction::Vent,
+        })
+        .collect();
     let plants = config
         .fingers
         .iter()
@@ -63,7 +69,7 @@ fn the_hand_loop_does_not_allocate_after_start() {
             for (i, input) in ports.commands.iter_mut().enumerate() {
                 let lease = if i == 0 { (k + 500) * period_ns } else { 0 };
                 input.write(FingerCommand {
-                    angle: Some(angle),
+                    target: Target::Angle(angle),
                     lease_until_ns: lease,
                     clear_faults: 0,
                     stamp_ns: k * period_ns,

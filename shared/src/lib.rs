@@ -144,8 +144,10 @@ pub mod mode {
     pub const VENTED: u8 = 0;
     /// Following an angle setpoint.
     pub const TRACKING: u8 = 1;
-    /// A fault holds the finger in its safe action until cleared.
+    /// A fault holds the finger vented until cleared.
     pub const FAULTED: u8 = 2;
+    /// Nobody holds the finger and its safe action is to hold: both valves closed.
+    pub const HOLDING: u8 = 3;
 }
 
 /// Fault flags (bits), latched until cleared.

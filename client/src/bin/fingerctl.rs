@@ -303,9 +303,11 @@ fn monitor(hand: &Hand, rate_hz: f64) -> Result<(), ClientError> {
 
 fn mode_name(mode: u8) -> &'static str {
     match mode {
-        0 => "vented",
-        1 => "tracking",
-        _ => "faulted",
+        softfinger_shared::mode::VENTED => "vented",
+        softfinger_shared::mode::TRACKING => "tracking",
+        softfinger_shared::mode::FAULTED => "faulted",
+        softfinger_shared::mode::HOLDING => "holding",
+        _ => "unknown",
     }
 }
 

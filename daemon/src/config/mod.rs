@@ -7,6 +7,7 @@ mod validate;
 use serde::Deserialize;
 
 use crate::control::input_shaper::ShaperKind;
+use crate::rt::hand_loop::SafeAction;
 use crate::toml_input::{InputError, Source, read_file};
 
 pub use build::ControllerKind;
@@ -113,6 +114,9 @@ impl Default for PlantConfig {
 #[serde(deny_unknown_fields)]
 pub struct FingerConfig {
     pub name: String,
+    /// What the finger does when nobody holds it (a latched fault always vents).
+    #[serde(default)]
+    pub safe_action: SafeAction,
     #[serde(default)]
     pub calibration: CalibrationConfig,
     #[serde(default)]

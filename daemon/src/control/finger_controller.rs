@@ -81,6 +81,13 @@ impl FingerController {
         ControlOutput { command, reference, estimated_angle, ..ControlOutput::default() }
     }
 
+    /// One period holding the chamber's air (both valves closed) on request.
+    pub fn hold(&mut self, measured_pa: f64) -> ControlOutput {
+        self.replan = true;
+        let command = self.realiser.force(ValveCommand::Hold);
+        ControlOutput { command, estimated_angle: self.map.angle(measured_pa), ..ControlOutput::default() }
+    }
+
     /// One control period with the measured gauge pressure (Pa).
     pub fn step(&mut self, measured_pa: f64) -> ControlOutput {
         let safety = if !measured_pa.is_finite() {

@@ -6,13 +6,13 @@
 //! than `MAX_AGE_NS` away from now, is refused with a reason. A setpoint of lower priority than the
 //! finger's current owner is refused while that owner's lease runs (or forever, without a lease);
 //! equal or higher priority takes the finger over. A lease that runs out, or a release by the owner,
-//! frees the finger and vents it (the safe action). Vent and clear-fault are always accepted.
+//! frees the finger to its safe action (vent by default). Vent and clear-fault are always accepted.
 
 use std::collections::HashMap;
 
 use softfinger_shared::{PROTOCOL_VERSION, Setpoint, refusal, setpoint_kind};
 
-use crate::rt::hand_loop::FingerCommand;
+use crate::rt::hand_loop::{FingerCommand, Target};
 
 /// How far a setpoint's timestamp may be from the daemon's clock, ns.
 pub const MAX_AGE_NS: u64 = 1_000_000_000;
@@ -51,6 +51,8 @@ struct FingerState {
     /// The lease that ended and vented the finger (0: none), kept in the vent command so that the
     /// loop keeps reporting why the finger is vented until a client commands it again.
     lapsed_lease_ns: u64,
+    /// Vented on request (or never commanded): vent, rather than the finger's safe action.
+    vented: bool,
     clear_faults: u64,
     accepted: u64,
     refused: u64,
@@ -60,13 +62,13 @@ impl FingerState {
     fn command(&self) -> FingerCommand {
         match self.owner {
             Some(o) => FingerCommand {
-                angle: Some(o.angle_deg.to_radians()),
+                target: Target::Angle(o.angle_deg.to_radians()),
                 lease_until_ns: o.lease_until_ns,
                 clear_faults: self.clear_faults,
                 stamp_ns: o.stamp_ns,
             },
             None => FingerCommand {
-                angle: None,
+                target: if self.vented { Target::Vent } else { Target::SafeAction },
                 lease_until_ns: self.lapsed_lease_ns,
                 clear_faults: self.clear_faults,
                 stamp_ns: 0,
@@ -98,6 +100,7 @@ impl Arbiter {
                 limits,
                 owner: None,
                 lapsed_lease_ns: 0,
+                vented: true,
                 clear_faults: 0,
                 accepted: 0,
                 refused: 0,
@@ -136,10 +139,14 @@ impl Arbiter {
                             angle_deg: setpoint.angle_deg,
                         });
                     }
-                    setpoint_kind::VENT => finger.owner = None,
+                    setpoint_kind::VENT => {
+                        finger.owner = None;
+                        finger.vented = true;
+                    }
                     setpoint_kind::RELEASE => {
                         if finger.owner.is_some_and(|o| o.client_id == setpoint.client_id) {
                             finger.owner = None;
+                            finger.vented = false;
                         }
                     }
                     _ => finger.clear_faults += 1,
@@ -222,6 +229,7 @@ impl Arbiter {
         self.fingers.iter_mut().enumerate().filter_map(move |(i, f)| {
             let lapsed = f.owner.filter(|o| o.lease_until_ns != 0 && now_ns >= o.lease_until_ns)?;
             f.owner = None;
+            f.vented = false;
             f.lapsed_lease_ns = lapsed.lease_until_ns;
             Some((i, f.command()))
         })
@@ -274,7 +282,7 @@ mod tests {
         assert_eq!(verdict, Verdict::Accepted);
         let (index, command) = command.unwrap();
         assert_eq!(index, 0);
-        assert_eq!(command.angle, Some(30f64.to_radians()));
+        assert_eq!(command.target, Target::Angle(30f64.to_radians()));
         assert_eq!(a.report(0).accepted, 1);
     }
 
@@ -310,8 +318,9 @@ mod tests {
         let low = Setpoint { priority: 2, ..setpoint(2, 1, 10.0) };
         assert_eq!(code(&a.submit(&low, NOW + 1_000).0), refusal::LOWER_PRIORITY);
         let lapsed: Vec<_> = a.expire(NOW + 250_000_000).collect();
-        let vent = FingerCommand { lease_until_ns: NOW + 250_000_000, ..FingerCommand::VENT };
-        assert_eq!(lapsed, [(0, vent)], "the lease ran out: the finger is freed and vented, saying why");
+        let safe =
+            FingerCommand { target: Target::SafeAction, lease_until_ns: NOW + 250_000_000, ..FingerCommand::VENT };
+        assert_eq!(lapsed, [(0, safe)], "the lease ran out: the finger is freed to its safe action, saying why");
         assert!(a.expire(NOW + 300_000_000).next().is_none(), "once");
         assert_eq!(a.submit(&Setpoint { sequence: 2, ..low }, NOW + 250_000_001).0, Verdict::Accepted);
         let higher = Setpoint { priority: 9, ..setpoint(3, 1, 60.0) };
@@ -329,7 +338,7 @@ mod tests {
         let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::CLEAR_FAULT, ..setpoint(2, 2, 0.0) }, NOW);
         assert_eq!(command.unwrap().1.clear_faults, 1);
         let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::VENT, priority: 0, ..setpoint(2, 3, 0.0) }, NOW);
-        assert_eq!(command.unwrap().1.angle, None, "anyone may vent");
+        assert_eq!(command.unwrap().1.target, Target::Vent, "anyone may vent");
         assert!(a.report(0).owner.is_none());
     }
 }

@@ -11,7 +11,7 @@ use crate::daemon::arbiter::{Arbiter, FingerLimits};
 use crate::daemon::comms::{self, StatusTemplate};
 use crate::daemon::housekeeping;
 use crate::rt::clock::{Clock, MonotonicClock};
-use crate::rt::hand_loop::HandLoop;
+use crate::rt::hand_loop::{HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
 use crate::sim::plant::{FingerPlant, SimHand};
 
@@ -36,7 +36,14 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
     install_signal_handlers()?;
     let period_s = config.period_s();
     let supply = config.supply.pressure_kpa;
-    let controllers = config.fingers.iter().map(|f| f.controller(period_s, f.controller.law, supply)).collect();
+    let fingers = config
+        .fingers
+        .iter()
+        .map(|f| LoopFinger {
+            controller: f.controller(period_s, f.controller.law, supply),
+            safe_action: f.safe_action,
+        })
+        .collect();
     let plants = config
         .fingers
         .iter()
@@ -45,7 +52,7 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
         .collect();
     let backend = SimHand::new(plants, config.plant.step_us * 1e-6);
     let (hand, mut loop_ports) =
-        HandLoop::new(controllers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
+        HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
     let ports = comms::create(instance)?;
 
     let (stop, mut stats_in, mut stats_out) = loop_channels();

@@ -16,11 +16,38 @@ use crate::control::valve_command::ValveCommand;
 use crate::hw::{PressureInputs, ValveBank};
 use crate::units::{pa_to_kpa, rad_to_deg};
 
+/// What a finger is to do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Target {
+    /// Track an angle, rad.
+    Angle(f64),
+    /// Vent (on request, and at start).
+    Vent,
+    /// The finger's configured safe action (no owner any more: released, or its lease ended).
+    SafeAction,
+}
+
+/// What a finger does when nobody holds it. A latched fault always vents.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SafeAction {
+    /// Open K2: the finger relaxes.
+    #[default]
+    Vent,
+    /// Close both valves: the finger keeps its pressure (and its grip) until commanded again.
+    Hold,
+}
+
+/// A finger of the loop: its controller and its safe action.
+pub struct LoopFinger {
+    pub controller: FingerController,
+    pub safe_action: SafeAction,
+}
+
 /// What the comms thread asks of one finger.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FingerCommand {
-    /// An angle (rad) to track, or None to vent.
-    pub angle: Option<f64>,
+    pub target: Target,
     /// The command lapses at this CLOCK_MONOTONIC time, ns (0: never).
     pub lease_until_ns: u64,
     /// Raised by one each time the client asks to clear the finger's latched faults.
@@ -31,7 +58,7 @@ pub struct FingerCommand {
 
 impl FingerCommand {
     /// Vent, without a lease: the start and the safe action.
-    pub const VENT: Self = Self { angle: None, lease_until_ns: 0, clear_faults: 0, stamp_ns: 0 };
+    pub const VENT: Self = Self { target: Target::Vent, lease_until_ns: 0, clear_faults: 0, stamp_ns: 0 };
 }
 
 /// The hardware of a hand: valves and sensors, and for a simulated hand the passing of time.
@@ -54,6 +81,7 @@ pub struct LoopPorts {
 
 struct FingerSlot {
     controller: FingerController,
+    safe_action: SafeAction,
     commands: Output<FingerCommand>,
     cleared: u64,
     latched: u32,
@@ -75,16 +103,22 @@ pub struct HandLoop<B: Backend> {
 impl<B: Backend> HandLoop<B> {
     /// A loop over `controllers` (at most `MAX_FINGERS`), every finger vented; telemetry every
     /// `decimation` cycles into a queue of `queue_len` samples.
-    pub fn new(controllers: Vec<FingerController>, backend: B, decimation: u64, queue_len: usize) -> (Self, LoopPorts) {
-        let n = controllers.len().min(MAX_FINGERS);
+    pub fn new(fingers: Vec<LoopFinger>, backend: B, decimation: u64, queue_len: usize) -> (Self, LoopPorts) {
+        let n = fingers.len().min(MAX_FINGERS);
         let mut inputs = Vec::with_capacity(n);
-        let fingers = controllers
+        let fingers = fingers
             .into_iter()
             .take(n)
-            .map(|controller| {
+            .map(|finger| {
                 let (input, output) = triple_buffer(&FingerCommand::VENT);
                 inputs.push(input);
-                FingerSlot { controller, commands: output, cleared: 0, latched: 0 }
+                FingerSlot {
+                    controller: finger.controller,
+                    safe_action: finger.safe_action,
+                    commands: output,
+                    cleared: 0,
+                    latched: 0,
+                }
             })
             .collect();
         let telemetry = Arc::new(ArrayQueue::new(queue_len.max(1)));
@@ -170,20 +204,23 @@ impl FingerSlot {
             self.latched = 0;
         }
         let lapsed = command.lease_until_ns != 0 && now_ns >= command.lease_until_ns;
-        let target = if lapsed || self.latched != 0 { None } else { command.angle };
-        let out = match target {
-            Some(angle) => {
+        let target = match command.target {
+            _ if self.latched != 0 => Target::Vent,
+            Target::Angle(_) if lapsed => Target::SafeAction,
+            target => target,
+        };
+        let holding = target == Target::SafeAction && self.safe_action == SafeAction::Hold && measured_pa.is_finite();
+        let mut out = match target {
+            Target::Angle(angle) => {
                 self.controller.set_setpoint(angle, command.stamp_ns as f64 * 1e-9);
                 self.controller.step(measured_pa)
             }
-            None => {
-                let mut out = self.controller.vent(measured_pa);
-                if !measured_pa.is_finite() {
-                    out.safety = Override::InvalidMeasurement;
-                }
-                out
-            }
+            _ if holding => self.controller.hold(measured_pa),
+            _ => self.controller.vent(measured_pa),
         };
+        if !measured_pa.is_finite() {
+            out.safety = Override::InvalidMeasurement;
+        }
         let mut flags = self.latched;
         match out.safety {
             Override::InvalidMeasurement => {
@@ -198,7 +235,7 @@ impl FingerSlot {
         }
         let valve = out.command;
         let report = FingerTelemetry {
-            setpoint_deg: target.map_or(0.0, rad_to_deg),
+            setpoint_deg: if let Target::Angle(angle) = target { rad_to_deg(angle) } else { 0.0 },
             plan_deg: rad_to_deg(out.reference.plan_angle),
             theta_est_deg: rad_to_deg(out.estimated_angle),
             p_ref_kpa: pa_to_kpa(out.reference.pressure),
@@ -209,12 +246,11 @@ impl FingerSlot {
             openings_k1: self.controller.realiser().openings_k1(),
             openings_k2: self.controller.realiser().openings_k2(),
             faults: flags,
-            mode: if self.latched != 0 {
-                mode::FAULTED
-            } else if target.is_some() {
-                mode::TRACKING
-            } else {
-                mode::VENTED
+            mode: match target {
+                _ if self.latched != 0 => mode::FAULTED,
+                Target::Angle(_) => mode::TRACKING,
+                _ if holding => mode::HOLDING,
+                _ => mode::VENTED,
             },
             k1: valve.k1().into(),
             k2: valve.k2().into(),
@@ -261,10 +297,18 @@ mod tests {
     }
 
     fn rig(fingers: usize, queue_len: usize) -> (HandLoop<Rig>, LoopPorts) {
+        rig_with(fingers, queue_len, SafeAction::Vent)
+    }
+
+    fn rig_with(fingers: usize, queue_len: usize, safe_action: SafeAction) -> (HandLoop<Rig>, LoopPorts) {
         let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
         let finger = &config.fingers[0];
-        let controllers =
-            (0..fingers).map(|_| finger.controller(config.period_s(), ControllerKind::AsmcEso, 380.0)).collect();
+        let controllers = (0..fingers)
+            .map(|_| LoopFinger {
+                controller: finger.controller(config.period_s(), ControllerKind::AsmcEso, 380.0),
+                safe_action,
+            })
+            .collect();
         let plants =
             (0..fingers).map(|i| FingerPlant::new(config.plant.finger_params(finger, 380.0), i as u64)).collect();
         let rig = Rig { hand: SimHand::new(plants, 20e-6), sensor_dead: false };
@@ -284,7 +328,7 @@ mod tests {
     }
 
     fn angle_command(deg: f64, lease_until_ns: u64) -> FingerCommand {
-        FingerCommand { angle: Some(deg.to_radians()), lease_until_ns, clear_faults: 0, stamp_ns: 0 }
+        FingerCommand { target: Target::Angle(deg.to_radians()), lease_until_ns, clear_faults: 0, stamp_ns: 0 }
     }
 
     #[test]
@@ -316,6 +360,23 @@ mod tests {
             "still {} Pa",
             hand.backend().hand.finger(0).pressure_pa()
         );
+    }
+
+    #[test]
+    fn a_finger_whose_safe_action_is_hold_keeps_its_pressure_when_the_lease_ends() {
+        let (mut hand, mut ports) = rig_with(1, 16, SafeAction::Hold);
+        ports.commands[0].write(angle_command(40.0, 3000 * PERIOD_NS));
+        run(&mut hand, &ports, 0, 3000);
+        let before = hand.backend().hand.finger(0).pressure_pa();
+        let t = run(&mut hand, &ports, 3000, 2000);
+        assert_eq!((t.finger[0].mode, t.finger[0].k1, t.finger[0].k2), (mode::HOLDING, 0, 0));
+        assert_ne!(t.finger[0].faults & fault::LEASE_EXPIRED, 0);
+        let after = hand.backend().hand.finger(0).pressure_pa();
+        assert!((after - before).abs() < 2e3, "held {before} Pa, now {after} Pa");
+        // An explicit vent still vents.
+        ports.commands[0].write(FingerCommand::VENT);
+        let t = run(&mut hand, &ports, 5000, 10);
+        assert_eq!((t.finger[0].mode, t.finger[0].k2), (mode::VENTED, 1));
     }
 
     #[test]
