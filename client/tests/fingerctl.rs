@@ -1,0 +1,77 @@
+//! The command-line contracts of `fingerctl` against a daemon run in this test process (on the
+//! simulated hand, under an instance of its own): status JSON, set, refusals, record CSV, vent, and
+//! the messages and exit codes without a daemon or with bad arguments.
+
+use std::process::{Command, Output};
+use std::time::Duration;
+
+use softfinger::config::{Config, SIM_CONFIG};
+
+fn fingerctl(instance: &str, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fingerctl")).arg("--instance").arg(instance).args(args).output().unwrap()
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+#[test]
+fn fingerctl_speaks_to_a_running_daemon() {
+    let instance = format!("ctl{}", std::process::id());
+    let daemon_instance = instance.clone();
+    let daemon = std::thread::spawn(move || {
+        let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+        softfinger::daemon::run::run(&config, &daemon_instance)
+    });
+    // Wait for the daemon's services.
+    let mut status = fingerctl(&instance, &["status", "--json"]);
+    for _ in 0..200 {
+        if status.status.success() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+        status = fingerctl(&instance, &["status", "--json"]);
+    }
+    assert!(status.status.success(), "{}", text(&status.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
+    let names: Vec<&str> = json["fingers"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["thumb", "index", "middle", "ring", "little"]);
+
+    let set = fingerctl(&instance, &["set", "index", "30"]);
+    assert!(set.status.success(), "{}", text(&set.stderr));
+    let refused = fingerctl(&instance, &["set", "index", "120"]);
+    assert_eq!(refused.status.code(), Some(3));
+    assert!(text(&refused.stderr).contains("outside index's limits"), "{}", text(&refused.stderr));
+
+    let dir = tempfile_dir();
+    let csv = dir.join("rec.csv");
+    let record = fingerctl(&instance, &["record", "--duration-s", "0.5", "--out", csv.to_str().unwrap()]);
+    assert!(record.status.success(), "{}", text(&record.stderr));
+    let recorded = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = recorded.lines();
+    assert!(lines.next().unwrap().starts_with("finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2"));
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows.len() > 5 * 1000, "{} rows in 0.5 s", rows.len());
+    let index_ref = |r: &&str| r.strip_prefix("index,").and_then(|rest| rest.split(',').nth(1)?.parse::<f64>().ok());
+    assert!(rows.iter().filter_map(index_ref).any(|deg| (deg - 30.0).abs() < 1e-9), "index's setpoint is recorded");
+
+    let bad_lease = fingerctl(&instance, &["step", "index", "10,20", "--dwell-s", "0.1", "--lease-ms", "900"]);
+    assert_eq!(bad_lease.status.code(), Some(2));
+    assert!(text(&bad_lease.stderr).contains("--lease-ms"));
+    let vent = fingerctl(&instance, &["vent", "--all"]);
+    assert!(vent.status.success(), "{}", text(&vent.stderr));
+
+    let nobody = fingerctl(&format!("{instance}x"), &["status"]);
+    assert_eq!(nobody.status.code(), Some(1));
+    assert!(text(&nobody.stderr).contains("no fingerd is running"));
+
+    std::fs::remove_dir_all(&dir).unwrap();
+    nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM).unwrap();
+    daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");
+}
+
+fn tempfile_dir() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("fingerctl-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
