@@ -35,6 +35,7 @@ fn write_log(reports: &Receiver<Report>) {
                 max_wake_latency_us = s.max_wake_latency_ns / 1000,
                 max_execution_us = s.max_execution_ns / 1000,
                 telemetry_dropped = s.telemetry_dropped,
+                hardware_errors = s.hardware_errors,
                 "loop"
             ),
             Report::Refused { finger, client_id, reason } => {

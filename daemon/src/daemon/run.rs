@@ -135,13 +135,15 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
     loop_thread.join().map_err(|_| "the loop thread panicked".to_owned())?;
     let stats = *stats_out.read();
     tracing::info!(
-        "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} send errors",
+        "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} hardware errors, {} send and {} receive errors",
         (clock.now_ns() - started) as f64 * 1e-9,
         stats.cycles,
         stats.overruns,
         stats.max_wake_latency_ns / 1000,
         stats.telemetry_dropped,
+        stats.hardware_errors,
         counters.send_errors,
+        counters.receive_errors,
     );
     Ok(())
 }

@@ -48,6 +48,8 @@ pub struct LoopStats {
     pub max_wake_latency_ns: u64,
     pub max_execution_ns: u64,
     pub telemetry_dropped: u64,
+    /// Cycles whose valve or sensor access failed.
+    pub hardware_errors: u64,
 }
 
 /// Applies the real-time settings to the calling thread.
@@ -118,6 +120,7 @@ pub fn run_loop<B: Backend, C: Clock>(
         stats.max_wake_latency_ns = stats.max_wake_latency_ns.max(timing.wake_latency_ns);
         stats.max_execution_ns = stats.max_execution_ns.max(timing.execution_ns);
         stats.telemetry_dropped = hand.dropped();
+        stats.hardware_errors = hand.hardware_errors();
         stats_out.write(stats);
     }
     hand.vent_all();
