@@ -2,6 +2,9 @@
 //! finger. The Raspberry Pi drivers and the simulated plant implement the same two traits, so the
 //! loop cannot tell them apart.
 
+pub mod adc;
+pub mod pressure_sensor;
+
 use crate::control::valve_command::ValveCommand;
 
 /// Why a hardware access failed.
