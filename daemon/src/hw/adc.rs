@@ -20,7 +20,7 @@ impl Mcp320x {
     /// The 3-byte request for a single-ended conversion of `channel` (data sheet §6.1: a start bit,
     /// SGL/DIFF = 1, then D2 D1 D0, aligned so that the 12 result bits end the third byte).
     pub fn request(self, channel: u8) -> Option<[u8; 3]> {
-        (channel < self.channels()).then(|| [0x06 | (channel >> 2), (channel & 0x03) << 6, 0x00])
+        (channel < self.channels()).then_some([0x06 | (channel >> 2), (channel & 0x03) << 6, 0x00])
     }
 
     /// The 12-bit code in the 3 bytes clocked back during `request`.
