@@ -93,6 +93,7 @@ fn check_config_accepts_the_shipped_config_and_refuses_bad_ones() {
             ":4:",
         ),
         ("[[finger]]\nname = \"a\"\n[[finger]]\nname = \"a\"\n", "finger[1].name", ":4:"),
+        ("[[finger]]\nname = \"a_name_far_too_long_for_ipc\"\n", "finger[0].name", ":2:"),
         ("[[finger]]\nname = \"a\"\n[finger.limits]\nmax_angle_deg = 150.0\n", "finger[0].limits.max_angle_deg", ":4:"),
         ("[supply]\npressure_kpa = \"high\"\n", "supply.pressure_kpa", ":2:"),
     ];

@@ -97,10 +97,11 @@ impl Config {
 
 impl FingerConfig {
     fn validate(&self, at: &str, config: &Config) -> Result<(), Failure> {
-        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        if softfinger_shared::FingerName::new(&self.name).is_err() {
+            let limit = softfinger_shared::NAME_LEN;
             return Err((
                 format!("{at}.name"),
-                format!("must be non-empty ASCII letters, digits, '_' or '-', got {:?}", self.name),
+                format!("must be 1 to {limit} ASCII letters, digits, '_' or '-', got {:?}", self.name),
             ));
         }
         let c = &self.calibration;
