@@ -196,7 +196,7 @@ fn a_killed_streaming_client_lets_its_finger_vent() {
     let telemetry = hand.telemetry().unwrap();
     // The streaming client is this test binary again, running `streaming_client_process` below.
     let mut client = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "streaming_client_process", "--nocapture"])
+        .args(["--exact", "streaming_client_process", "--ignored", "--nocapture"])
         .env(STREAM_INSTANCE, &daemon.instance)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -213,11 +213,13 @@ fn a_killed_streaming_client_lets_its_finger_vent() {
 
 const STREAM_INSTANCE: &str = "SOFTFINGER_TEST_STREAM_INSTANCE";
 
-/// Not a test of its own: when `a_killed_streaming_client_lets_its_finger_vent` starts this binary
-/// with `STREAM_INSTANCE` set, it streams a sine to `index` under a 250 ms lease until killed.
+/// Not a test of its own (hence ignored): `a_killed_streaming_client_lets_its_finger_vent` runs this
+/// binary again with `STREAM_INSTANCE` set, and this streams a sine to `index` under a 250 ms lease
+/// until it is killed.
 #[test]
+#[ignore = "the streaming client process of a_killed_streaming_client_lets_its_finger_vent"]
 fn streaming_client_process() {
-    let Ok(instance) = std::env::var(STREAM_INSTANCE) else { return };
+    let instance = std::env::var(STREAM_INSTANCE).expect("run by a_killed_streaming_client_lets_its_finger_vent");
     let mut hand = Hand::connect(&instance).unwrap();
     let mut stream = softfinger_client::Stream::start(&mut hand, "index", 30.0, 1, 250).unwrap();
     let start = Instant::now();

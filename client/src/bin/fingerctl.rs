@@ -4,7 +4,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand};
-use softfinger_client::{ClientError, Hand, Status, Stream, setpoint_kind};
+use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
 
 #[derive(Parser)]
 #[command(name = "fingerctl", version, about = "Command-line client of fingerd")]
@@ -172,10 +172,7 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
         Command::Vent { finger, all } => {
             let names: Vec<String> = match (finger, all) {
                 (Some(f), false) => vec![f],
-                (None, true) => {
-                    let status = hand.status(Duration::from_secs(1))?;
-                    fingers(&status).map(|f| f.name.as_str().to_owned()).collect()
-                }
+                (None, true) => finger_names(&hand.status(Duration::from_secs(1))?),
                 _ => return Err(ClientError::Input("give a FINGER or --all".into())),
             };
             names.iter().try_for_each(|f| hand.command(f, setpoint_kind::VENT, 0.0, 255, 0))
@@ -215,11 +212,27 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
 /// The CSV columns of `record`: the finger, then the simulate CSV's columns that a real hand has.
 const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle";
 
+type TelemetrySubscriber = iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
+
+fn finger_names(status: &Status) -> Vec<String> {
+    fingers(status).map(|f| f.name.as_str().to_owned()).collect()
+}
+
+/// A telemetry stream and the names of the fingers its samples carry, in order.
+fn telemetry_and_names(hand: &Hand) -> Result<(TelemetrySubscriber, Vec<String>), ClientError> {
+    let telemetry = hand.telemetry()?;
+    Ok((telemetry, finger_names(&hand.status(Duration::from_secs(1))?)))
+}
+
+fn receive(
+    telemetry: &TelemetrySubscriber,
+) -> Result<Option<iceoryx2::sample::Sample<iceoryx2::prelude::ipc::Service, Telemetry, ()>>, ClientError> {
+    telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))
+}
+
 fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), ClientError> {
     use std::io::Write;
-    let telemetry = hand.telemetry()?;
-    let status = hand.status(Duration::from_secs(1))?;
-    let names: Vec<String> = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
+    let (telemetry, names) = telemetry_and_names(hand)?;
     let file = std::fs::File::create(out).map_err(|e| ClientError::Input(format!("{}: {e}", out.display())))?;
     let mut csv = std::io::BufWriter::new(file);
     let io = |e: std::io::Error| ClientError::Ipc(format!("{}: {e}", out.display()));
@@ -228,7 +241,7 @@ fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), Cli
     let mut t0 = None;
     let mut rows = 0u64;
     while start.elapsed().as_secs_f64() < duration_s {
-        while let Some(sample) = telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))? {
+        while let Some(sample) = receive(&telemetry)? {
             let t0 = *t0.get_or_insert(sample.t_ns);
             let t_s = sample.t_ns.saturating_sub(t0) as f64 * 1e-9;
             for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count)).enumerate() {
@@ -262,13 +275,11 @@ fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), Cli
 }
 
 fn monitor(hand: &Hand, rate_hz: f64) -> Result<(), ClientError> {
-    let telemetry = hand.telemetry()?;
-    let status = hand.status(Duration::from_secs(1))?;
-    let names: Vec<String> = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
+    let (telemetry, names) = telemetry_and_names(hand)?;
     loop {
         std::thread::sleep(Duration::from_secs_f64(1.0 / rate_hz));
         let mut latest = None;
-        while let Some(sample) = telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))? {
+        while let Some(sample) = receive(&telemetry)? {
             latest = Some(*sample);
         }
         let Some(sample) = latest else { continue };

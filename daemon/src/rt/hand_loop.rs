@@ -146,10 +146,6 @@ impl<B: Backend> HandLoop<B> {
         self.write_errors
     }
 
-    pub fn backend(&self) -> &B {
-        &self.backend
-    }
-
     /// One cycle at `now_ns`, `elapsed_s` after the previous one; `timing` describes the previous
     /// cycle and goes out with the telemetry.
     pub fn cycle(&mut self, now_ns: u64, elapsed_s: f64, timing: LoopTiming) {
@@ -341,8 +337,8 @@ mod tests {
         assert_eq!(t.finger[0].mode, mode::VENTED);
         assert_eq!(t.finger[1].mode, mode::TRACKING);
         assert!((t.finger[1].theta_est_deg - 30.0).abs() < 0.3, "{}", t.finger[1].theta_est_deg);
-        assert!((hand.backend().hand.finger(1).angle().to_degrees() - 30.0).abs() < 0.3);
-        assert!(hand.backend().hand.finger(0).pressure_pa() < 1.0);
+        assert!((hand.backend.hand.finger(1).angle().to_degrees() - 30.0).abs() < 0.3);
+        assert!(hand.backend.hand.finger(0).pressure_pa() < 1.0);
     }
 
     #[test]
@@ -356,9 +352,9 @@ mod tests {
         assert_ne!(t.finger[0].faults & fault::LEASE_EXPIRED, 0);
         run(&mut hand, &ports, 601, 5000);
         assert!(
-            hand.backend().hand.finger(0).pressure_pa() < 2e3,
+            hand.backend.hand.finger(0).pressure_pa() < 2e3,
             "still {} Pa",
-            hand.backend().hand.finger(0).pressure_pa()
+            hand.backend.hand.finger(0).pressure_pa()
         );
     }
 
@@ -367,11 +363,11 @@ mod tests {
         let (mut hand, mut ports) = rig_with(1, 16, SafeAction::Hold);
         ports.commands[0].write(angle_command(40.0, 3000 * PERIOD_NS));
         run(&mut hand, &ports, 0, 3000);
-        let before = hand.backend().hand.finger(0).pressure_pa();
+        let before = hand.backend.hand.finger(0).pressure_pa();
         let t = run(&mut hand, &ports, 3000, 2000);
         assert_eq!((t.finger[0].mode, t.finger[0].k1, t.finger[0].k2), (mode::HOLDING, 0, 0));
         assert_ne!(t.finger[0].faults & fault::LEASE_EXPIRED, 0);
-        let after = hand.backend().hand.finger(0).pressure_pa();
+        let after = hand.backend.hand.finger(0).pressure_pa();
         assert!((after - before).abs() < 2e3, "held {before} Pa, now {after} Pa");
         // An explicit vent still vents.
         ports.commands[0].write(FingerCommand::VENT);
@@ -405,6 +401,6 @@ mod tests {
             hand.cycle(k * PERIOD_NS, PERIOD_NS as f64 * 1e-9, LoopTiming::default());
         }
         assert_eq!(hand.dropped(), 3000 - 4);
-        assert!((hand.backend().hand.finger(0).angle().to_degrees() - 20.0).abs() < 0.3);
+        assert!((hand.backend.hand.finger(0).angle().to_degrees() - 20.0).abs() < 0.3);
     }
 }
