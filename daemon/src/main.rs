@@ -194,6 +194,19 @@ fn calibrate_table(path: &Path) -> Result<(), Failure> {
 fn check_config(path: &Path) -> Result<(), Failure> {
     let config = Config::load(path).map_err(|e| Failure::Input(e.to_string()))?;
     let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
-    println!("{}: valid: {} finger(s) {:?} at {} Hz", path.display(), names.len(), names, config.control_loop.rate_hz);
+    let backend = match config.hardware.backend {
+        softfinger::config::BackendKind::Sim => "the simulated plant".to_owned(),
+        softfinger::config::BackendKind::Hardware => {
+            let adcs: Vec<String> = config.hardware.adcs.iter().map(|a| format!("{} ({})", a.name, a.device)).collect();
+            format!("the hardware backend, ADCs {}", adcs.join(", "))
+        }
+    };
+    println!(
+        "{}: valid: {} finger(s) {:?} at {} Hz on {backend}",
+        path.display(),
+        names.len(),
+        names,
+        config.control_loop.rate_hz
+    );
     Ok(())
 }

@@ -83,8 +83,10 @@ fn bad_scenarios_exit_2_naming_the_key() {
 #[test]
 fn check_config_accepts_the_shipped_config_and_refuses_bad_ones() {
     let dir = tempfile::tempdir().unwrap();
-    let ok = fingerd(&["check-config", &repo_file("config/sim.toml")], dir.path());
-    assert_eq!(ok.status.code(), Some(0), "{}", String::from_utf8_lossy(&ok.stderr));
+    for shipped in ["config/sim.toml", "config/rpi-hand.toml", "tests/kernel/kernel-hand.toml"] {
+        let ok = fingerd(&["check-config", &repo_file(shipped)], dir.path());
+        assert_eq!(ok.status.code(), Some(0), "{shipped}: {}", String::from_utf8_lossy(&ok.stderr));
+    }
     let cases = [
         ("[loop]\nrate_hz = 5000.0\nspeed = 2\n", "loop.speed", ":3:"),
         (
@@ -104,6 +106,19 @@ fn check_config_accepts_the_shipped_config_and_refuses_bad_ones() {
         assert_eq!(out.status.code(), Some(2), "{text:?}: {stderr}");
         assert!(stderr.contains(key) && stderr.contains(line), "{text:?}: {stderr} should name {key} at {line}");
     }
+}
+
+#[test]
+fn run_on_missing_hardware_fails_at_start_naming_the_device() {
+    let dir = tempfile::tempdir().unwrap();
+    let hand = std::fs::read_to_string(repo_file("config/rpi-hand.toml")).unwrap();
+    let absent = hand.replace("chip = \"gpiochip0\"", "chip = \"/nonexistent/gpiochip9\"");
+    std::fs::write(dir.path().join("hand.toml"), absent).unwrap();
+    let out =
+        fingerd(&["run", "--config", "hand.toml", "--instance", &format!("cli{}", std::process::id())], dir.path());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("finger thumb") && stderr.contains("/nonexistent/gpiochip9"), "{stderr}");
 }
 
 #[test]

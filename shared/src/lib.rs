@@ -155,6 +155,34 @@ pub mod fault {
     pub const SENSOR_INVALID: u32 = 1 << 0;
     pub const OVER_PRESSURE: u32 = 1 << 1;
     pub const LEASE_EXPIRED: u32 = 1 << 2;
+    /// Why the sensor was invalid (set with `SENSOR_INVALID`): the ADC could not be read,
+    pub const SENSOR_READ_ERROR: u32 = 1 << 3;
+    /// its voltage was outside the sensor's output band (an open or shorted wire),
+    pub const SENSOR_OUT_OF_RANGE: u32 = 1 << 4;
+    /// its reading stayed exactly the same for too long (a stuck converter),
+    pub const SENSOR_STUCK: u32 = 1 << 5;
+    /// no new conversion came for too long (a hung bus),
+    pub const SENSOR_STALE: u32 = 1 << 6;
+    /// or the zero taken at start, vented, was too far from 0.
+    pub const SENSOR_BAD_ZERO: u32 = 1 << 7;
+
+    /// Each bit and its name, for logs and tools.
+    pub const NAMES: [(u32, &str); 8] = [
+        (SENSOR_INVALID, "sensor invalid"),
+        (OVER_PRESSURE, "over pressure"),
+        (LEASE_EXPIRED, "lease expired"),
+        (SENSOR_READ_ERROR, "ADC read error"),
+        (SENSOR_OUT_OF_RANGE, "sensor voltage out of range"),
+        (SENSOR_STUCK, "sensor stuck"),
+        (SENSOR_STALE, "no new conversion"),
+        (SENSOR_BAD_ZERO, "bad zero at start"),
+    ];
+
+    /// The names of the bits set in `flags`, joined by ", ".
+    pub fn describe(flags: u32) -> String {
+        let names: Vec<&str> = NAMES.iter().filter(|(bit, _)| flags & bit != 0).map(|(_, name)| *name).collect();
+        names.join(", ")
+    }
 }
 
 /// One finger in one telemetry sample.

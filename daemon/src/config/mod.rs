@@ -2,6 +2,7 @@
 //! unknown keys refused, and validation that names the offending key and its line.
 
 mod build;
+mod hardware;
 mod validate;
 
 use serde::Deserialize;
@@ -11,6 +12,7 @@ use crate::rt::hand_loop::SafeAction;
 use crate::toml_input::{InputError, Source, read_file};
 
 pub use build::ControllerKind;
+pub use hardware::{AdcConfig, AdcKind, BackendKind, HardwareConfig, SensorConfig, ShutdownValves, ValvesConfig};
 
 /// The simulated finger of `config/sim.toml`, built in: what `fingerd simulate` uses without
 /// `--config`.
@@ -26,6 +28,8 @@ pub struct Config {
     pub supply: SupplyConfig,
     #[serde(default)]
     pub plant: PlantConfig,
+    #[serde(default)]
+    pub hardware: HardwareConfig,
     #[serde(default, rename = "finger")]
     pub fingers: Vec<FingerConfig>,
 }
@@ -125,6 +129,10 @@ pub struct FingerConfig {
     pub model: ModelConfig,
     #[serde(default)]
     pub controller: ControllerConfig,
+    /// Its valve lines (hardware backend).
+    pub valves: Option<ValvesConfig>,
+    /// Its pressure sensor (hardware backend).
+    pub sensor: Option<SensorConfig>,
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]

@@ -91,7 +91,7 @@ impl Config {
             }
             finger.validate(&format!("finger[{i}]"), self)?;
         }
-        Ok(())
+        self.validate_hardware()
     }
 }
 

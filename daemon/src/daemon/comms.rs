@@ -217,7 +217,8 @@ pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBo
                 fault_rose |= latched & !faults[i] != 0;
                 if latched != faults[i] & fault::SENSOR_INVALID {
                     let finger = template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
-                    let _ = log.send(Report::Faults { finger, flags: latched });
+                    let flags = if latched == 0 { 0 } else { f.faults };
+                    let _ = log.send(Report::Faults { finger, flags });
                 }
                 faults[i] = f.faults;
                 modes[i] = f.mode;

@@ -1,17 +1,19 @@
-//! `fingerd run`: the loop thread, the comms thread (this one) and the shutdown. SIGTERM and SIGINT
-//! raise a flag; the comms thread sees it within a millisecond, the loop vents every finger and
-//! closes every valve, and the daemon exits 0.
+//! `fingerd run`: the backend the configuration names, the loop thread, the comms thread (this
+//! one) and the shutdown. SIGTERM and SIGINT raise a flag; the comms thread sees it within a
+//! millisecond, the loop vents every finger (on hardware: for `hardware.shutdown_vent_ms`, then the
+//! lines go to their shutdown values), and the daemon exits 0.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use softfinger_shared::{FingerName, FingerStatus, mode};
 
-use crate::config::Config;
+use crate::config::{BackendKind, Config};
 use crate::daemon::arbiter::{Arbiter, FingerLimits};
 use crate::daemon::comms::{self, StatusTemplate};
 use crate::daemon::housekeeping;
+use crate::hw::hardware_hand::HardwareHand;
 use crate::rt::clock::{Clock, MonotonicClock};
-use crate::rt::hand_loop::{HandLoop, LoopFinger};
+use crate::rt::hand_loop::{Backend, HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
 use crate::sim::plant::{FingerPlant, SimHand};
 
@@ -31,9 +33,38 @@ fn install_signal_handlers() -> Result<(), String> {
     Ok(())
 }
 
-/// Runs the hand of `config` on the simulated plant under `instance` until SIGTERM or SIGINT.
+/// Runs the hand of `config` on its backend under `instance` until SIGTERM or SIGINT.
 pub fn run(config: &Config, instance: &str) -> Result<(), String> {
     install_signal_handlers()?;
+    match config.hardware.backend {
+        BackendKind::Sim => {
+            let supply = config.supply.pressure_kpa;
+            let plants = config
+                .fingers
+                .iter()
+                .enumerate()
+                .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, supply), i as u64 + 1))
+                .collect();
+            let backend = SimHand::new(plants, config.plant.step_us * 1e-6);
+            serve(config, instance, backend, "the simulated plant", std::time::Duration::ZERO)
+        }
+        BackendKind::Hardware => {
+            let backend = HardwareHand::open(config)?;
+            let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);
+            serve(config, instance, backend, "the hardware backend", vent)
+        }
+    }
+}
+
+/// Serves the hand on `backend` until a signal; at stop, vents for `shutdown_vent` before the
+/// backend is dropped.
+fn serve<B: Backend + Send + 'static>(
+    config: &Config,
+    instance: &str,
+    backend: B,
+    backend_name: &str,
+    shutdown_vent: std::time::Duration,
+) -> Result<(), String> {
     let period_s = config.period_s();
     let supply = config.supply.pressure_kpa;
     let fingers = config
@@ -44,13 +75,6 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
             safe_action: f.safe_action,
         })
         .collect();
-    let plants = config
-        .fingers
-        .iter()
-        .enumerate()
-        .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, supply), i as u64 + 1))
-        .collect();
-    let backend = SimHand::new(plants, config.plant.step_us * 1e-6);
     let (hand, mut loop_ports) =
         HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
     let ports = comms::create(instance)?;
@@ -65,7 +89,9 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
         .name("fingerd-loop".into())
         .spawn(move || {
             let _ = report_tx.send(make_real_time(&settings));
-            run_loop(hand, &MonotonicClock, period_ns, &loop_stop, &mut stats_in);
+            let hand = run_loop(hand, &MonotonicClock, period_ns, &loop_stop, &mut stats_in);
+            std::thread::sleep(shutdown_vent);
+            drop(hand);
         })
         .map_err(|e| format!("starting the loop thread: {e}"))?;
     let report = report_rx.recv().map_err(|_| "the loop thread died at start".to_owned())?;
@@ -113,7 +139,7 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
     };
     let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
     tracing::info!(
-        "instance {instance:?}: {} finger(s) {names:?} at {} Hz on the simulated plant{}",
+        "instance {instance:?}: {} finger(s) {names:?} at {} Hz on {backend_name}{}",
         names.len(),
         config.control_loop.rate_hz,
         if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }

@@ -3,7 +3,12 @@
 //! loop cannot tell them apart.
 
 pub mod adc;
+pub mod ads1x15_i2c;
+pub mod gpio_valves;
+pub mod hardware_hand;
+pub mod mcp320x_spi;
 pub mod pressure_sensor;
+pub mod sampler;
 
 use crate::control::valve_command::ValveCommand;
 
@@ -25,4 +30,9 @@ pub trait ValveBank {
 /// A channel that could not be read is reported as NaN, which the controller treats as a fault.
 pub trait PressureInputs {
     fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError>;
+
+    /// Why `finger`'s last reading was NaN, as `softfinger_shared::fault` bits (0: not known).
+    fn faults(&self, _finger: usize) -> u32 {
+        0
+    }
 }

@@ -2,7 +2,9 @@
 //! 0.5–4.5 V over the range, seen through a divider), the zero taken at start with the finger
 //! vented, and the faults that make a reading NaN — a failed read, a voltage outside the sensor's
 //! output band (an open or shorted wire), and a reading that stays exactly the same for too long (a
-//! stuck converter; real sensor noise always moves the last bits). Pure: the driver feeds it volts.
+//! stuck converter; real sensor noise always moves the last bits). A fault lasts as long as its
+//! cause (a bad zero: for good); the hand loop latches it until a client clears it. Pure: the
+//! sampler feeds it volts.
 
 /// The transfer function of one sensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +39,19 @@ pub enum SensorFault {
     Stuck,
     /// The zero taken at start was further from 0 than allowed.
     BadZero,
+}
+
+impl SensorFault {
+    /// The telemetry fault bit that says why.
+    pub fn flag(self) -> u32 {
+        use softfinger_shared::fault;
+        match self {
+            Self::ReadError => fault::SENSOR_READ_ERROR,
+            Self::OutOfRange => fault::SENSOR_OUT_OF_RANGE,
+            Self::Stuck => fault::SENSOR_STUCK,
+            Self::BadZero => fault::SENSOR_BAD_ZERO,
+        }
+    }
 }
 
 /// One channel: transfer, zero and fault detection.
@@ -75,34 +90,32 @@ impl SensorChannel {
         self.zero_samples >= self.zero_wanted
     }
 
-    /// The latched fault, if any (cleared by `clear_fault`).
+    /// The fault of the last sample, if any.
     pub fn fault(&self) -> Option<SensorFault> {
         self.fault
     }
 
-    pub fn clear_fault(&mut self) {
-        self.fault = None;
-        self.repeats = 0;
-    }
-
     /// A fresh conversion (`Err` for a failed read): the gauge pressure, or NaN while zeroing and
-    /// while a fault is latched.
+    /// while faulty.
     pub fn sample(&mut self, adc_volts: Result<f64, ()>) -> f64 {
+        if self.fault != Some(SensorFault::BadZero) {
+            self.fault = None;
+        }
         let Ok(volts) = adc_volts else {
-            self.fault = Some(SensorFault::ReadError);
+            self.fault.get_or_insert(SensorFault::ReadError);
             return f64::NAN;
         };
         if volts == self.last_volts {
-            self.repeats += 1;
-            if self.repeats + 1 >= self.stuck_after {
-                self.fault = Some(SensorFault::Stuck);
-            }
+            self.repeats = self.repeats.saturating_add(1);
         } else {
             self.repeats = 0;
         }
         self.last_volts = volts;
+        if self.repeats + 1 >= self.stuck_after {
+            self.fault.get_or_insert(SensorFault::Stuck);
+        }
         let Some(raw_pa) = self.transfer.pressure_pa(volts) else {
-            self.fault = Some(SensorFault::OutOfRange);
+            self.fault.get_or_insert(SensorFault::OutOfRange);
             return f64::NAN;
         };
         if !self.zeroed() {
@@ -152,22 +165,23 @@ mod tests {
     }
 
     #[test]
-    fn faults_latch_and_read_nan() {
+    fn faults_read_nan_while_their_cause_lasts() {
         let mut ch = SensorChannel::new(TRANSFER, 1, 20e3, 5);
         ch.sample(adc(0.5));
         assert!(ch.sample(adc(1.0)).is_finite());
         assert!(ch.sample(Err(())).is_nan());
         assert_eq!(ch.fault(), Some(SensorFault::ReadError));
-        assert!(ch.sample(adc(1.1)).is_nan(), "latched");
-        ch.clear_fault();
-        assert!(ch.sample(adc(1.2)).is_finite());
+        assert!(ch.sample(adc(1.2)).is_finite(), "the next good conversion reads again");
         assert!(ch.sample(adc(0.1)).is_nan());
         assert_eq!(ch.fault(), Some(SensorFault::OutOfRange));
-        ch.clear_fault();
-        for _ in 0..5 {
-            ch.sample(adc(1.3));
+        for _ in 0..4 {
+            assert!(ch.sample(adc(1.3)).is_finite());
         }
+        assert!(ch.sample(adc(1.3)).is_nan());
         assert_eq!(ch.fault(), Some(SensorFault::Stuck), "five identical readings");
+        assert!(ch.sample(adc(1.3)).is_nan(), "still stuck");
+        assert!(ch.sample(adc(1.31)).is_finite(), "moving again");
+        assert_eq!(ch.fault(), None);
     }
 
     #[test]

@@ -165,7 +165,7 @@ impl<B: Backend> HandLoop<B> {
             finger: [FingerTelemetry::default(); MAX_FINGERS],
         });
         for (i, slot) in self.fingers.iter_mut().enumerate() {
-            let (command, report) = slot.cycle(now_ns, self.measured[i]);
+            let (command, report) = slot.cycle(now_ns, self.measured[i], self.backend.faults(i));
             self.valves[i] = command;
             if let Some(sample) = sample.as_mut() {
                 sample.finger[i] = report;
@@ -192,8 +192,9 @@ impl<B: Backend> HandLoop<B> {
 }
 
 impl FingerSlot {
-    /// One finger's cycle: the command to write and its telemetry.
-    fn cycle(&mut self, now_ns: u64, measured_pa: f64) -> (ValveCommand, FingerTelemetry) {
+    /// One finger's cycle, with the sensor's reasons for a NaN: the command to write and its
+    /// telemetry.
+    fn cycle(&mut self, now_ns: u64, measured_pa: f64, sensor_faults: u32) -> (ValveCommand, FingerTelemetry) {
         let command = *self.commands.read();
         if command.clear_faults != self.cleared {
             self.cleared = command.clear_faults;
@@ -220,8 +221,8 @@ impl FingerSlot {
         let mut flags = self.latched;
         match out.safety {
             Override::InvalidMeasurement => {
-                self.latched |= fault::SENSOR_INVALID;
-                flags |= fault::SENSOR_INVALID;
+                self.latched |= fault::SENSOR_INVALID | sensor_faults;
+                flags |= fault::SENSOR_INVALID | sensor_faults;
             }
             Override::OverPressure => flags |= fault::OVER_PRESSURE,
             Override::None => {}

@@ -1,0 +1,183 @@
+#!/usr/bin/env bash
+# The hardware backend's tests against real kernel devices. Boots Debian's kernel under QEMU (TCG)
+# with gpio-sim (built here, out of tree, from Debian's kernel source), i2c-stub (Debian's module)
+# and spi-adc-sim (ours: an SPI controller with an emulated MCP3208, bound to spidev), and runs the
+# `kernel` test binary of softfinger-tests (tests/kernel/tests) and fingerd inside the guest.
+#
+#   tests/kernel/run.sh            install what is missing, build, boot, run every test
+#   tests/kernel/run.sh --figures  the same, then the I/O benchmark (README, "Hardware I/O")
+#
+# Contract: the last line printed is "N passed, M failed"; the exit status is 0 only when every
+# test passed. Work files (the kernel, the modules, the initramfs, the console log) go to
+# target/kernel/<kernel version>/ (SOFTFINGER_KERNEL_WORK overrides target/kernel).
+# SOFTFINGER_KERNEL_FILTER=NAME runs only the tests whose names contain NAME.
+set -uo pipefail
+
+HERE=$(cd "$(dirname "$0")" && pwd)
+ROOT=$(cd "$HERE/../.." && pwd)
+FIGURES=0
+case "${1:-}" in
+  "") ;;
+  --figures) FIGURES=1 ;;
+  *) echo "usage: tests/kernel/run.sh [--figures]" >&2; exit 2 ;;
+esac
+
+fail() {
+  echo "run.sh: $*" >&2
+  echo "0 passed, 1 failed"
+  exit 1
+}
+step() { echo "== $* ($(date +%T))"; }
+
+# --- What the guest needs, from Debian's archive ---------------------------------------------
+step "packages"
+apt_install() {
+  local missing=()
+  for p in "$@"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  echo "installing ${missing[*]}"
+  if [ -z "${APT_UPDATED:-}" ]; then apt-get update -qq || return 1; APT_UPDATED=1; fi
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+}
+command -v apt-get >/dev/null || fail "needs a Debian system (apt-get) to install QEMU and fetch a kernel"
+apt_install qemu-system-x86 busybox-static cpio xz-utils make gcc bc || fail "could not install QEMU and the build tools"
+# The kernel the meta-package points at now (security updates move it): build against exactly it.
+KVER=$(apt-cache depends linux-image-amd64 2>/dev/null | grep -o 'linux-image-[0-9][^ ]*' | head -1 | sed 's/^linux-image-//')
+[ -n "$KVER" ] || fail "cannot tell which kernel linux-image-amd64 points at"
+SERIES=$(echo "$KVER" | grep -o '^[0-9]*\.[0-9]*')
+apt_install "linux-headers-$KVER" || fail "could not install the headers of $KVER"
+HEADERS=/usr/src/linux-headers-$KVER
+[ -f "$HEADERS/Makefile" ] || fail "no kernel headers in $HEADERS"
+
+WORK=${SOFTFINGER_KERNEL_WORK:-$ROOT/target/kernel}/$KVER
+mkdir -p "$WORK"
+# The image and the source are only unpacked here, not installed: no initramfs is generated and
+# the host's /boot is left alone.
+fetch() { # package, what to take out of it
+  local deb
+  [ -e "$WORK/pkg/$1.done" ] && return 0
+  mkdir -p "$WORK/pkg" && rm -f "$WORK"/pkg/"$1"_*.deb
+  (cd "$WORK/pkg" && apt-get download -q "$1" >/dev/null 2>&1) || return 1
+  deb=$(ls "$WORK"/pkg/"$1"_*.deb) && dpkg-deb --fsys-tarfile "$deb" | tar -x -C "$WORK/pkg" "$2" && rm -f "$deb" \
+    && touch "$WORK/pkg/$1.done"
+}
+fetch "linux-image-$KVER" ./ || fail "could not fetch linux-image-$KVER"
+fetch "linux-source-$SERIES" "./usr/src/linux-source-$SERIES.tar.xz" || fail "could not fetch linux-source-$SERIES"
+MODULES=$WORK/pkg/lib/modules/$KVER
+
+# --- The kernel, uncompressed (decompressing under TCG costs 8-12 s per boot) -----------------
+step "kernel $KVER"
+if [ ! -s "$WORK/vmlinux" ]; then
+  image=$WORK/pkg/boot/vmlinuz-$KVER
+  offset=$(LC_ALL=C grep -obUaP '\xFD7zXZ\x00' "$image" | head -1 | cut -d: -f1)
+  [ -n "$offset" ] || fail "no xz stream in $image"
+  tail -c +$((offset + 1)) "$image" | xz -dc >"$WORK/vmlinux.part" 2>/dev/null
+  head -c 4 "$WORK/vmlinux.part" | grep -q ELF || fail "no ELF kernel in $image"
+  mv "$WORK/vmlinux.part" "$WORK/vmlinux"
+fi
+
+# --- The modules ------------------------------------------------------------------------------
+step "modules"
+build_module() { # dir name
+  make -s -C "$HEADERS" M="$1" modules 2>&1 | grep -v 'Skipping BTF' || true
+  [ -f "$1/$2.ko" ] || fail "building $2 failed"
+}
+# gpio-sim: Debian does not build it. Its source, and irq_sim.c that it needs, with the one change
+# that lets it build as a module: irq_to_desc() is not exported.
+GSIM=$WORK/gpio-sim
+if [ ! -f "$GSIM/gpio-sim.ko" ]; then
+  rm -rf "$GSIM" && mkdir -p "$GSIM"
+  src=linux-source-$SERIES
+  tar -xJf "$WORK/pkg/usr/src/$src.tar.xz" -C "$GSIM" "$src/drivers/gpio/gpio-sim.c" "$src/drivers/gpio/gpiolib.h" \
+    "$src/kernel/irq/irq_sim.c" || fail "extracting gpio-sim from $src.tar.xz"
+  mv "$GSIM/$src/drivers/gpio/gpio-sim.c" "$GSIM/gpio-sim-core.c"
+  mv "$GSIM/$src/drivers/gpio/gpiolib.h" "$GSIM/"
+  sed 's/handle_simple_irq(irq_to_desc(irqnum))/generic_handle_irq(irqnum)/' \
+    "$GSIM/$src/kernel/irq/irq_sim.c" >"$GSIM/irq_sim.c"
+  grep -q 'generic_handle_irq(irqnum)' "$GSIM/irq_sim.c" || fail "irq_sim.c of $SERIES changed: patch it anew"
+  rm -rf "${GSIM:?}/$src"
+  printf 'obj-m := gpio-sim.o\ngpio-sim-y := gpio-sim-core.o irq_sim.o\n' >"$GSIM/Kbuild"
+  build_module "$GSIM" gpio-sim
+fi
+SSIM=$WORK/spi-adc-sim
+if [ ! -f "$SSIM/spi-adc-sim.ko" ] || ! cmp -s "$HERE/spi-adc-sim/spi-adc-sim.c" "$SSIM/spi-adc-sim.c"; then
+  rm -rf "$SSIM" && mkdir -p "$SSIM" && cp "$HERE/spi-adc-sim/spi-adc-sim.c" "$HERE/spi-adc-sim/Kbuild" "$SSIM/"
+  build_module "$SSIM" spi-adc-sim
+fi
+
+# --- The programs (the test profile, as `cargo test` builds them) -----------------------------
+step "cargo build"
+cd "$ROOT" || fail "no $ROOT"
+cargo build -q --profile test -p softfinger-daemon --bin fingerd || fail "building fingerd"
+TESTS=$(cargo test -q --no-run -p softfinger-tests --features kernel-devices --test kernel --message-format=json \
+  | grep -o '"executable":"[^"]*"' | tail -1 | cut -d'"' -f4)
+[ -x "$TESTS" ] || fail "building the kernel tests"
+FINGERD=$ROOT/target/debug/fingerd
+
+# --- The initramfs ----------------------------------------------------------------------------
+step "initramfs"
+RAMFS=$WORK/root
+rm -rf "$RAMFS" && mkdir -p "$RAMFS"/{bin,dev,proc,sys,tmp,etc,lib/modules}
+cp /bin/busybox "$RAMFS/bin/busybox"
+cp "$FINGERD" "$RAMFS/bin/fingerd"
+cp "$TESTS" "$RAMFS/bin/kernel-tests"
+# The programs' shared libraries and loader, at the paths they are linked against.
+for lib in $( (ldd "$FINGERD"; ldd "$TESTS") | grep -o '/[^ ]*' | sort -u); do
+  mkdir -p "$RAMFS$(dirname "$lib")" && cp -L "$lib" "$RAMFS$lib"
+done
+for m in "$MODULES/kernel/fs/configfs/configfs.ko" "$MODULES/kernel/drivers/i2c/i2c-dev.ko" \
+  "$MODULES/kernel/drivers/i2c/i2c-stub.ko" "$GSIM/gpio-sim.ko" "$SSIM/spi-adc-sim.ko"; do
+  if [ -f "$m" ]; then cp "$m" "$RAMFS/lib/modules/"
+  elif [ -f "$m.xz" ]; then xz -dc "$m.xz" >"$RAMFS/lib/modules/$(basename "$m")"
+  else fail "no module $m"; fi
+done
+TEST_ARGS="--test-threads=1 --nocapture ${SOFTFINGER_KERNEL_FILTER:-}"
+[ "$FIGURES" = 1 ] && TEST_ARGS="$TEST_ARGS --include-ignored --skip lines_held_until_killed --skip closed_loop_plant_process"
+cat >"$RAMFS/init" <<EOF
+#!/bin/busybox sh
+/bin/busybox --install -s /bin
+mount -t proc proc /proc
+mount -t sysfs sys /sys
+mount -t devtmpfs dev /dev
+mkdir -p /dev/shm
+mount -t tmpfs tmpfs /dev/shm
+mount -t tmpfs tmpfs /tmp
+for m in configfs gpio-sim i2c-dev spi-adc-sim; do insmod /lib/modules/\$m.ko || echo "guest: insmod \$m failed"; done
+insmod /lib/modules/i2c-stub.ko chip_addr=0x48 || echo "guest: insmod i2c-stub failed"
+mount -t configfs none /sys/kernel/config
+G=/sys/kernel/config/gpio-sim/hand
+mkdir \$G \$G/bank0
+echo 16 > \$G/bank0/num_lines
+for n in 0 1 2 3 4 5 6 7 8 9; do mkdir \$G/bank0/line\$n; echo valve\$n > \$G/bank0/line\$n/name; done
+echo 1 > \$G/live
+cd /tmp
+SOFTFINGER_FINGERD=/bin/fingerd /bin/kernel-tests $TEST_ARGS > /tmp/tests.log 2>&1
+status=\$?
+echo "=== kernel tests begin"
+cat /tmp/tests.log
+echo "=== kernel tests status \$status"
+poweroff -f
+EOF
+chmod +x "$RAMFS/init"
+(cd "$RAMFS" && find . | cpio -o -H newc --quiet) >"$WORK/initramfs.cpio" || fail "packing the initramfs"
+
+# --- Boot -------------------------------------------------------------------------------------
+step "boot"
+LOG=$WORK/console.log
+timeout 600 qemu-system-x86_64 -accel tcg -cpu max -m 1G -smp 2 -nodefaults -nographic -serial stdio \
+  -no-reboot -kernel "$WORK/vmlinux" -initrd "$WORK/initramfs.cpio" \
+  -append "console=ttyS0 quiet panic=-1 mitigations=off nokaslr tsc=reliable" </dev/null >"$LOG" 2>&1
+qemu_status=$?
+tr -d '\r' <"$LOG" | sed -n '/^=== kernel tests begin/,/^=== kernel tests status/p' | sed '1d;$d'
+guest_status=$(tr -d '\r' <"$LOG" | sed -n 's/^=== kernel tests status \([0-9]*\).*/\1/p' | tail -1)
+summary=$(tr -d '\r' <"$LOG" | grep '^test result:' | tail -1)
+passed=$(echo "$summary" | sed -n 's/.* \([0-9]*\) passed.*/\1/p')
+failed=$(echo "$summary" | sed -n 's/.* \([0-9]*\) failed.*/\1/p')
+if [ -z "$guest_status" ] || [ -z "$passed" ]; then
+  echo "run.sh: the guest did not finish its tests (qemu exit $qemu_status); the console log: $LOG" >&2
+  tail -20 "$LOG" | tr -d '\r' >&2
+  echo "${passed:-0} passed, $(( ${failed:-0} + 1 )) failed"
+  exit 1
+fi
+echo "$passed passed, $failed failed"
+[ "$guest_status" = 0 ] && [ "$failed" = 0 ]
