@@ -144,7 +144,7 @@ pub mod mode {
     pub const VENTED: u8 = 0;
     /// Following an angle setpoint.
     pub const TRACKING: u8 = 1;
-    /// A fault holds the finger vented until cleared.
+    /// A latched fault holds the finger at its safe action (vented, or both valves closed) until cleared.
     pub const FAULTED: u8 = 2;
     /// Nobody holds the finger and its safe action is to hold: both valves closed.
     pub const HOLDING: u8 = 3;

@@ -41,6 +41,16 @@ impl Config {
     pub fn period_s(&self) -> f64 {
         1.0 / self.control_loop.rate_hz
     }
+
+    /// The simulated hand of this configuration at its supply, finger i's noise seeded `first_seed + i`.
+    pub fn sim_hand(&self, first_seed: u64) -> crate::sim::plant::SimHand {
+        use crate::sim::plant::{FingerPlant, SimHand};
+        let supply = self.supply.pressure_kpa;
+        let plants = (self.fingers.iter().zip(first_seed..))
+            .map(|(f, seed)| FingerPlant::new(self.plant.finger_params(f, supply), seed))
+            .collect();
+        SimHand::new(plants, self.plant.step_us * 1e-6)
+    }
 }
 
 impl FingerConfig {

@@ -118,7 +118,7 @@ impl Default for PlantConfig {
 #[serde(deny_unknown_fields)]
 pub struct FingerConfig {
     pub name: String,
-    /// What the finger does when nobody holds it (a latched fault always vents).
+    /// What the finger does when nobody holds it, and while a fault is latched.
     #[serde(default)]
     pub safe_action: SafeAction,
     #[serde(default)]

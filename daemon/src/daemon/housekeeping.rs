@@ -44,7 +44,11 @@ fn write_log(reports: &Receiver<Report>) {
             Report::Faults { finger, flags: 0 } => tracing::info!(finger, "faults cleared"),
             Report::Faults { finger, flags } => {
                 let why = softfinger_shared::fault::describe(flags);
-                tracing::warn!(finger, flags, "fault latched ({why}): the finger is vented until clear-fault")
+                tracing::warn!(
+                    finger,
+                    flags,
+                    "fault latched ({why}): the finger is at its safe action until clear-fault"
+                )
             }
             Report::Owner { finger, client_id: 0 } => tracing::info!(finger, "released: vented"),
             Report::Owner { finger, client_id } => {

@@ -15,7 +15,6 @@ use crate::hw::hardware_hand::HardwareHand;
 use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::hand_loop::{Backend, HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
-use crate::sim::plant::{FingerPlant, SimHand};
 
 static SIGNALLED: AtomicBool = AtomicBool::new(false);
 
@@ -38,15 +37,7 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
     install_signal_handlers()?;
     match config.hardware.backend {
         BackendKind::Sim => {
-            let supply = config.supply.pressure_kpa;
-            let plants = config
-                .fingers
-                .iter()
-                .enumerate()
-                .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, supply), i as u64 + 1))
-                .collect();
-            let backend = SimHand::new(plants, config.plant.step_us * 1e-6);
-            serve(config, instance, backend, "the simulated plant", std::time::Duration::ZERO)
+            serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO)
         }
         BackendKind::Hardware => {
             let backend = HardwareHand::open(config)?;

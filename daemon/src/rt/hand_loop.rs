@@ -1,7 +1,7 @@
 //! One hand's control cycle, read → update → write for every finger, with the safety that no
-//! command can override: a finger starts vented, a lease that ends vents it, a measurement that is
-//! not a number latches a fault that holds it vented until cleared, and the controller itself vents
-//! above the pressure limit. It trades with the comms thread only through wait-free structures: a
+//! command can override: a finger starts vented, a lease that ends sends it to its safe action, a
+//! measurement that is not a number latches a fault that holds it at its safe action (vented, or
+//! both valves closed) until cleared, and the controller itself vents above the pressure limit. It trades with the comms thread only through wait-free structures: a
 //! triple buffer per finger brings the latest command in, a bounded lock-free queue takes telemetry
 //! out (a full queue drops the sample and counts it). After construction it does not allocate.
 
@@ -27,7 +27,7 @@ pub enum Target {
     SafeAction,
 }
 
-/// What a finger does when nobody holds it. A latched fault always vents.
+/// What a finger does when nobody holds it, and while a fault is latched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SafeAction {
@@ -201,12 +201,13 @@ impl FingerSlot {
             self.latched = 0;
         }
         let lapsed = command.lease_until_ns != 0 && now_ns >= command.lease_until_ns;
+        let faulted = self.latched != 0 || !measured_pa.is_finite();
         let target = match command.target {
-            _ if self.latched != 0 => Target::Vent,
+            _ if faulted => Target::SafeAction,
             Target::Angle(_) if lapsed => Target::SafeAction,
             target => target,
         };
-        let holding = target == Target::SafeAction && self.safe_action == SafeAction::Hold && measured_pa.is_finite();
+        let holding = target == Target::SafeAction && self.safe_action == SafeAction::Hold;
         let mut out = match target {
             Target::Angle(angle) => {
                 self.controller.set_setpoint(angle, command.stamp_ns as f64 * 1e-9);
@@ -392,6 +393,24 @@ mod tests {
         let t = run(&mut hand, &ports, 2510, 5000);
         assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0));
         assert!((t.finger[0].theta_est_deg - 30.0).abs() < 0.3);
+    }
+
+    #[test]
+    fn a_dead_sensor_holds_a_finger_whose_safe_action_is_hold() {
+        let (mut hand, mut ports) = rig_with(1, 16, SafeAction::Hold);
+        ports.commands[0].write(angle_command(40.0, 0));
+        run(&mut hand, &ports, 0, 3000);
+        let before = hand.backend.hand.finger(0).pressure_pa();
+        hand.backend.sensor_dead = true;
+        let t = run(&mut hand, &ports, 3000, 1000);
+        assert_eq!((t.finger[0].mode, t.finger[0].k1, t.finger[0].k2), (mode::FAULTED, 0, 0));
+        let after = hand.backend.hand.finger(0).pressure_pa();
+        assert!((after - before).abs() < 2e3, "held {before} Pa, now {after} Pa");
+        // Clearing with a working sensor tracks again.
+        hand.backend.sensor_dead = false;
+        ports.commands[0].write(FingerCommand { clear_faults: 1, ..angle_command(40.0, 0) });
+        let t = run(&mut hand, &ports, 4000, 3000);
+        assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0));
     }
 
     #[test]

@@ -18,7 +18,8 @@ use softfinger::hw::sampler::{AdcDevice, SampleSlot, SampledChannel, SampledPres
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, Target};
 use softfinger_shared::{LoopTiming, fault, mode};
 
-use crate::devices::{I2C_ADDRESS, I2C_BUS, I2cStub, SPI_DEVICE, SpiAdcSim, mcp_code, sim_lines};
+use crate::allocations::allocations;
+use crate::devices::{I2C_ADDRESS, I2C_BUS, I2cStub, SPI_DEVICE, SpiAdcSim, ads1115_register, mcp_code, sim_lines};
 
 pub const KERNEL_HAND: &str = include_str!("../kernel-hand.toml");
 
@@ -178,7 +179,7 @@ fn a_sensor_fault_vents_its_finger_on_the_lines() {
                 k = k.wrapping_add(1);
                 let code = mcp_code(adc_volts(0.0)) + k % 2;
                 sim.set_codes(&[code, code]);
-                stub.set_register(0, (((adc_volts(0.0) / 0.002).round() as u16) + k % 2) << 4);
+                stub.set_register(0, ads1115_register(adc_volts(0.0)) + k % 2);
                 std::thread::sleep(Duration::from_micros(300));
             }
         })
@@ -201,10 +202,14 @@ fn a_sensor_fault_vents_its_finger_on_the_lines() {
         hand.cycle(clock.now_ns(), 5e-4, LoopTiming::default());
         std::thread::sleep(Duration::from_micros(500));
     };
-    // The sensor reads 0 kPa however long K1 stays open: the controller fills.
-    for _ in 0..20 {
+    // The sensor reads 0 kPa however long K1 stays open: the controller fills. From the second
+    // cycle on (the first plans the move), a cycle allocates nothing.
+    cycle(&mut hand);
+    let before = allocations();
+    for _ in 0..200 {
         cycle(&mut hand);
     }
+    assert_eq!(allocations() - before, 0, "allocations in 200 hardware loop cycles");
     assert_eq!((lines[0].value(), lines[1].value()), (1, 0), "thumb filling");
     SpiAdcSim::set_failing(true);
     let mut last = None;

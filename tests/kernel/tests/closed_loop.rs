@@ -1,7 +1,7 @@
 //! The whole daemon on the hardware backend, closed through the kernel: `fingerd run` drives the
 //! gpio-sim lines and reads the emulated ADCs, while a plant process reads those lines from
 //! gpio-sim, integrates the simulated fingers (valves, chamber, bending) and writes their sensor
-//! voltages into the ADCs' registers (the MCP3208's through spi-adc-sim, the ADS1015's into
+//! voltages into the ADCs' registers (the MCP3208's through spi-adc-sim, the ADS1115's into
 //! i2c-stub). A client's setpoints must reach their angles within the simulated targets' tolerance.
 
 use std::io::{BufRead, BufReader, Write};
@@ -14,16 +14,15 @@ use nix::unistd::Pid;
 use softfinger::config::Config;
 use softfinger::control::valve_command::ValveCommand;
 use softfinger::hw::{PressureInputs, ValveBank};
-use softfinger::sim::plant::{FingerPlant, SimHand};
 use softfinger_client::{Hand, setpoint_kind};
 use softfinger_shared::mode;
 
 use crate::adcs::{KERNEL_HAND, adc_volts};
-use crate::devices::{I2cStub, SimLine, SpiAdcSim, mcp_code, sim_lines};
+use crate::devices::{I2cStub, SimLine, SpiAdcSim, ads1115_register, helper_process, mcp_code, sim_lines};
 
 /// The steady error allowed in the guest, deg. The simulated targets' 0.05° (README, "must") is
 /// not met here: under TCG the loop misses about 3 % of its periods (a late wake-up stretches a
-/// valve pulse) and the plant sees the valve lines only every ~0.6 ms, which gave 0.08–0.16°
+/// valve pulse) and the plant sees the valve lines only every ~0.6 ms, which gave 0.09–0.22°
 /// (README, "Hardware I/O"). This bound is the daemon tests' "held within 0.5°".
 const GUEST_STEADY_TOLERANCE_DEG: f64 = 0.5;
 
@@ -52,14 +51,7 @@ fn closed_loop_plant_process() {
     let settings = softfinger::rt::thread::RealTimeSettings { priority: 85, cpu: Some(1), lock_memory: true };
     assert!(softfinger::rt::thread::make_real_time(&settings).real_time(), "the plant needs SCHED_FIFO");
     let config = Config::parse(KERNEL_HAND, "kernel-hand.toml").unwrap();
-    let supply = config.supply.pressure_kpa;
-    let plants = config
-        .fingers
-        .iter()
-        .enumerate()
-        .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, supply), i as u64 + 7))
-        .collect();
-    let mut hand = SimHand::new(plants, config.plant.step_us * 1e-6);
+    let mut hand = config.sim_hand(7);
     let lines = sim_lines(6);
     let mut mcp = SpiAdcSim::open();
     let mut ads = I2cStub::open();
@@ -83,7 +75,7 @@ fn closed_loop_plant_process() {
         last = now;
         hand.read(&mut sensed).unwrap();
         mcp.set_codes(&[mcp_code(adc_volts(sensed[0])), mcp_code(adc_volts(sensed[1]))]);
-        ads.set_register(0, ((adc_volts(sensed[2]) / 0.002).round().clamp(0.0, 2047.0) as u16) << 4);
+        ads.set_register(0, ads1115_register(adc_volts(sensed[2])));
         if now - printed >= Duration::from_millis(20) {
             printed = now;
             let a: Vec<f64> = (0..3).map(|f| hand.finger(f).angle().to_degrees()).collect();
@@ -98,12 +90,7 @@ fn closed_loop_plant_process() {
 type Angles = Arc<Mutex<Vec<(f64, [f64; 3])>>>;
 
 fn start_plant() -> (Child, Angles) {
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "closed_loop::closed_loop_plant_process", "--ignored", "--nocapture", "--test-threads=1"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
+    let mut child = helper_process("closed_loop::closed_loop_plant_process").stderr(Stdio::inherit()).spawn().unwrap();
     let angles: Angles = Arc::default();
     let sink = Arc::clone(&angles);
     let out = BufReader::new(child.stdout.take().unwrap());

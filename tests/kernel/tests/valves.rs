@@ -3,7 +3,7 @@
 //! normal drop, a panic and a sensor fault, and what the lines do when the process is SIGKILLed.
 
 use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use gpio_cdev::{Chip, LineRequestFlags};
@@ -11,7 +11,7 @@ use softfinger::control::valve_command::ValveCommand;
 use softfinger::hw::ValveBank;
 use softfinger::hw::gpio_valves::{FingerValveLines, GpioValveBank, LineId, release_held_lines};
 
-use crate::devices::{GPIO_CHIP, SimLine, sim_lines};
+use crate::devices::{GPIO_CHIP, SimLine, helper_process, sim_lines};
 
 const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
 
@@ -179,12 +179,7 @@ fn lines_held_until_killed() {
 fn sigkill_releases_the_lines() {
     release_held_lines();
     let lines = sim_lines(10);
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "valves::lines_held_until_killed", "--ignored", "--nocapture", "--test-threads=1"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = helper_process("valves::lines_held_until_killed").stderr(Stdio::null()).spawn().unwrap();
     let mut out = BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
     while !line.contains("ready") {
