@@ -3,9 +3,10 @@
 //! start, as one multi-line handle, and each cycle sets them with one ioctl per chip from a shadow
 //! of the values, without allocating. Both lines of a finger are on one chip, so one ioctl changes
 //! them together, and a `ValveCommand` has no both-open value: the K1/K2 interlock holds at this
-//! layer too. The lines are requested at their shutdown values; when the bank is dropped (a normal
-//! exit or a panic unwinding the loop thread) it writes the shutdown values again and keeps the
-//! lines, so that they stay there until the process ends and the kernel releases them.
+//! layer too. The lines are requested at their shutdown values; when a write fails the bank tries
+//! to leave them at their shutdown values, and when it is dropped (a normal exit or a panic
+//! unwinding the loop thread) it writes them again and keeps the lines, so that they stay there
+//! until the process ends and the kernel releases them.
 
 use std::sync::Mutex;
 
@@ -191,6 +192,13 @@ impl GpioValveBank {
         Some((values[slot.k1], values[slot.k2]))
     }
 
+    fn set_shutdown_values(&mut self) {
+        for slot in &self.fingers {
+            let values = &mut self.chips[slot.chip].values;
+            (values[slot.k1], values[slot.k2]) = line_values(self.shutdown);
+        }
+    }
+
     fn write_shadow(&mut self) -> Result<(), HardwareError> {
         let mut result = Ok(());
         for chip in &self.chips {
@@ -211,16 +219,19 @@ impl ValveBank for GpioValveBank {
             let values = &mut self.chips[slot.chip].values;
             (values[slot.k1], values[slot.k2]) = line_values(command);
         }
-        self.write_shadow()
+        let written = self.write_shadow();
+        if written.is_err() {
+            // A chip refused its values: try to leave every line at its shutdown value.
+            self.set_shutdown_values();
+            let _ = self.write_shadow();
+        }
+        written
     }
 }
 
 impl Drop for GpioValveBank {
     fn drop(&mut self) {
-        for slot in &self.fingers {
-            let values = &mut self.chips[slot.chip].values;
-            (values[slot.k1], values[slot.k2]) = line_values(self.shutdown);
-        }
+        self.set_shutdown_values();
         // Nothing more can be done if this fails; the kernel releases the lines at exit.
         let _ = self.write_shadow();
         let mut held = HELD_AT_SHUTDOWN.lock().unwrap_or_else(|e| e.into_inner());
