@@ -22,15 +22,18 @@ use crate::devices::{I2cStub, SimLine, SpiAdcSim, ads1115_register, helper_proce
 
 /// The steady error allowed in the guest, deg. The simulated targets' 0.05° (README, "must") is
 /// not met here: under TCG the loop misses about 3 % of its periods (a late wake-up stretches a
-/// valve pulse) and the plant sees the valve lines only every ~0.6 ms, which gave 0.09–0.22°
+/// valve pulse) and the plant sees the valve lines only every ~0.5 ms, which gave 0.07–0.16°
 /// (README, "Hardware I/O"). This bound is the daemon tests' "held within 0.5°".
 const GUEST_STEADY_TOLERANCE_DEG: f64 = 0.5;
 
 /// (K1, K2) as driven: the two lines are two sysfs reads, and the daemon may switch both with one
-/// ioctl in between (or, preempted by its real-time loop, twice), so a pair is taken when K1 reads
-/// the same before and after K2. Both open in every read for over a millisecond is an interlock
-/// failure.
-fn valve_pair(k1: &SimLine, k2: &SimLine) -> (u8, u8) {
+/// ioctl in between (or, preempted by its real-time loop, twice). A pair equal to `previous` is taken
+/// as read (at worst a switch is seen one read later); a new pair is taken when K1 reads the same
+/// before and after K2. Both open in every read for over a millisecond is an interlock failure.
+fn valve_pair(k1: &SimLine, k2: &SimLine, previous: (u8, u8)) -> (u8, u8) {
+    if (k1.value(), k2.value()) == previous {
+        return previous;
+    }
     for _ in 0..20 {
         let (before, k2_value, after) = (k1.value(), k2.value(), k1.value());
         if before == after && (before, k2_value) != (1, 1) {
@@ -60,15 +63,18 @@ fn closed_loop_plant_process() {
     let mut last = started;
     let mut printed = started;
     let mut out = std::io::stdout().lock();
+    let mut pairs = [(0u8, 1u8); 3];
     loop {
-        let commands: Vec<ValveCommand> = (0..3)
-            .map(|f| match valve_pair(&lines[2 * f], &lines[2 * f + 1]) {
+        let mut commands = [ValveCommand::Vent; 3];
+        for (f, command) in commands.iter_mut().enumerate() {
+            pairs[f] = valve_pair(&lines[2 * f], &lines[2 * f + 1], pairs[f]);
+            *command = match pairs[f] {
                 (1, 0) => ValveCommand::Fill,
                 (0, 1) => ValveCommand::Vent,
                 (0, 0) => ValveCommand::Hold,
                 both => panic!("finger {f}: K1 and K2 both open {both:?}"),
-            })
-            .collect();
+            };
+        }
         hand.write(&commands).unwrap();
         let now = Instant::now();
         hand.advance((now - last).as_secs_f64());
