@@ -329,6 +329,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn fault_bits_are_named() {
+        assert_eq!(fault::describe(0), "");
+        assert_eq!(fault::describe(fault::SENSOR_INVALID | fault::SENSOR_STUCK), "sensor invalid, sensor stuck");
+        let all = fault::NAMES.iter().fold(0, |bits, (bit, _)| bits | bit);
+        assert_eq!(all.count_ones() as usize, fault::NAMES.len(), "one bit per name");
+    }
+
+    #[test]
     fn names_round_trip_and_refuse_bad_text() {
         assert_eq!(FingerName::new("index").unwrap().as_str(), "index");
         assert_eq!(FingerName::new("a_very_long_name").unwrap().as_str(), "a_very_long_name");

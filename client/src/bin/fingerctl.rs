@@ -337,6 +337,7 @@ fn status_json(status: &Status) -> serde_json::Value {
                 "setpoint_deg": f.setpoint_deg,
                 "mode": mode_name(f.mode),
                 "faults": f.faults,
+                "fault_names": softfinger_shared::fault::describe(f.faults),
                 "owner_client_id": f.owner_client_id,
                 "owner_priority": f.owner_priority,
                 "lease_left_ms": f.lease_left_ms,
@@ -380,5 +381,8 @@ fn print_status(status: &Status) {
             f.faults,
             if f.owner_client_id == 0 { "-".to_owned() } else { format!("{:#x}", f.owner_client_id) },
         );
+    }
+    for f in fingers(status).filter(|f| f.faults != 0) {
+        println!("{}: {}", f.name.as_str(), softfinger_shared::fault::describe(f.faults));
     }
 }
