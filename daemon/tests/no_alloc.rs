@@ -1,42 +1,14 @@
 //! The hand loop allocates nothing once it runs: a counting global allocator watches this thread
 //! while the loop cycles with setpoints changing and telemetry being drained.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, SafeAction, Target};
-use softfinger::sim::plant::{FingerPlant, SimHand};
 use softfinger_shared::LoopTiming;
 
-struct Counting;
+#[path = "support/counting_allocator.rs"]
+mod counting_allocator;
 
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
+use counting_allocator::allocations;
 
 #[test]
 fn the_hand_loop_does_not_allocate_after_start() {
@@ -50,13 +22,7 @@ fn the_hand_loop_does_not_allocate_after_start() {
             safe_action: SafeAction::Vent,
         })
         .collect();
-    let plants = config
-        .fingers
-        .iter()
-        .enumerate()
-        .map(|(i, f)| FingerPlant::new(config.plant.finger_params(f, 380.0), i as u64))
-        .collect();
-    let (mut hand, mut ports) = HandLoop::new(controllers, SimHand::new(plants, 20e-6), 1, 64);
+    let (mut hand, mut ports) = HandLoop::new(controllers, config.sim_hand(0), 1, 64);
     for k in 0..100 {
         hand.cycle(k * period_ns, config.period_s(), LoopTiming::default());
     }

@@ -5,6 +5,7 @@
 
 use serde::Deserialize;
 
+use super::validate::positive;
 use super::{Config, FingerConfig};
 use crate::hw::adc::{Ads1x15, Mcp320x};
 use crate::hw::gpio_valves::LineId;
@@ -217,14 +218,6 @@ impl SensorConfig {
     }
 }
 
-fn finite_positive(key: String, value: f64) -> Result<(), Failure> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err((key, format!("must be a finite number > 0, got {value}")))
-    }
-}
-
 impl Config {
     /// The ADC of that name.
     pub fn adc(&self, name: &str) -> Option<&AdcConfig> {
@@ -353,7 +346,7 @@ impl Config {
                 ));
             }
         }
-        finite_positive(format!("{at}.sensor.range_kpa"), sensor.range_kpa)?;
+        positive(format!("{at}.sensor.range_kpa"), sensor.range_kpa)?;
         if sensor.range_kpa < finger.limits.max_pressure_kpa {
             return Err((
                 format!("{at}.sensor.range_kpa"),

@@ -6,7 +6,7 @@ use crate::model::angle_map::AngleMap;
 
 type Failure = (String, String);
 
-fn positive(key: String, value: f64) -> Result<(), Failure> {
+pub(super) fn positive(key: String, value: f64) -> Result<(), Failure> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {

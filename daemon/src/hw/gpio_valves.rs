@@ -77,12 +77,17 @@ fn chip_path(chip: &str) -> Result<String, String> {
     if chip.starts_with("gpiochip") && chip[8..].chars().all(|c| c.is_ascii_digit()) && chip.len() > 8 {
         return Ok(format!("/dev/{chip}"));
     }
-    let chips: Vec<Chip> = gpio_cdev::chips().map(|it| it.filter_map(Result::ok).collect()).unwrap_or_default();
+    let chips = chips_here();
     chips
         .iter()
         .find(|c| c.label() == chip)
         .map(|c| c.path().display().to_string())
         .ok_or_else(|| format!("no GPIO chip is labelled {chip:?}; the chips here are: {}", describe_chips(&chips)))
+}
+
+/// The GPIO chips this machine has (none when /dev has none).
+fn chips_here() -> Vec<Chip> {
+    gpio_cdev::chips().map(|it| it.filter_map(Result::ok).collect()).unwrap_or_default()
 }
 
 fn describe_chips(chips: &[Chip]) -> String {
@@ -127,6 +132,13 @@ fn line_values(command: ValveCommand) -> (u8, u8) {
     (u8::from(command.k1()), u8::from(command.k2()))
 }
 
+impl FingerSlots {
+    /// Puts `command` into the shadow `values` of this finger's chip.
+    fn set(&self, values: &mut [u8], command: ValveCommand) {
+        (values[self.k1], values[self.k2]) = line_values(command);
+    }
+}
+
 impl GpioValveBank {
     /// Requests every finger's lines, set to `shutdown`. Errors name the finger, the chip and the line.
     pub fn open(fingers: &[FingerValveLines], shutdown: ValveCommand, consumer: &str) -> Result<Self, String> {
@@ -143,12 +155,10 @@ impl GpioValveBank {
                 Some(index) => index,
                 None => {
                     let chip = Chip::new(&path).map_err(|e| {
-                        let here: Vec<Chip> =
-                            gpio_cdev::chips().map(|it| it.filter_map(Result::ok).collect()).unwrap_or_default();
                         format!(
                             "finger {}: cannot open GPIO chip {path}: {e}; the chips here are: {}",
                             finger.finger,
-                            describe_chips(&here)
+                            describe_chips(&chips_here())
                         )
                     })?;
                     pending.push(Pending { path: path.clone(), chip, offsets: Vec::new() });
@@ -173,7 +183,7 @@ impl GpioValveBank {
         for (index, mut p) in pending.into_iter().enumerate() {
             let mut values = vec![0u8; p.offsets.len()];
             for slot in slots.iter().filter(|s| s.chip == index) {
-                (values[slot.k1], values[slot.k2]) = line_values(shutdown);
+                slot.set(&mut values, shutdown);
             }
             let handle = p
                 .chip
@@ -194,16 +204,17 @@ impl GpioValveBank {
 
     fn set_shutdown_values(&mut self) {
         for slot in &self.fingers {
-            let values = &mut self.chips[slot.chip].values;
-            (values[slot.k1], values[slot.k2]) = line_values(self.shutdown);
+            slot.set(&mut self.chips[slot.chip].values, self.shutdown);
         }
     }
 
+    /// One ioctl per chip. It runs on the loop thread, so a failure allocates nothing: the shadow
+    /// always has the handle's length, so the only failure is the ioctl's, whose errno is still set.
     fn write_shadow(&mut self) -> Result<(), HardwareError> {
         let mut result = Ok(());
         for chip in &self.chips {
-            if let Err(e) = chip.handle.set_values(&chip.values) {
-                result = Err(HardwareError::Io(std::io::Error::other(e.to_string())));
+            if chip.handle.set_values(&chip.values).is_err() {
+                result = Err(HardwareError::Io(std::io::Error::last_os_error()));
             }
         }
         result
@@ -216,8 +227,7 @@ impl ValveBank for GpioValveBank {
             return Err(HardwareError::WrongCount { count: commands.len(), fingers: self.fingers.len() });
         }
         for (slot, &command) in self.fingers.iter().zip(commands) {
-            let values = &mut self.chips[slot.chip].values;
-            (values[slot.k1], values[slot.k2]) = line_values(command);
+            slot.set(&mut self.chips[slot.chip].values, command);
         }
         let written = self.write_shadow();
         if written.is_err() {

@@ -5,6 +5,7 @@
 //! a time (`--test-threads=1`): they share the devices.
 
 mod adcs;
+#[path = "../../../daemon/tests/support/counting_allocator.rs"]
 mod allocations;
 mod closed_loop;
 mod devices;

@@ -1,5 +1,7 @@
-//! A counting global allocator for the kernel tests: how many allocations the calling thread made,
-//! to show that a hardware loop cycle (valve ioctl, sampled pressures) allocates nothing.
+//! A counting global allocator for tests: how many allocations the calling thread made, to show
+//! that a loop cycle allocates nothing. Included by path by `daemon/tests/no_alloc.rs` and by the
+//! kernel-device tests (`tests/kernel/tests/main.rs`); it installs itself as the global allocator
+//! of the test binary that includes it.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
