@@ -177,12 +177,14 @@ impl Hand {
         }
     }
 
-    /// Sends a setpoint without waiting for the verdict; returns its sequence number.
+    /// Sends a setpoint without waiting for the verdict; returns its sequence number. `value` is
+    /// the angle (deg) of an `ANGLE` setpoint, the pressure (kPa) of a `PRESSURE` one, and unused
+    /// otherwise.
     pub fn send(
         &mut self,
         finger: &str,
         kind: u8,
-        angle_deg: f64,
+        value: f64,
         priority: u8,
         lease_ms: u32,
     ) -> Result<u64, ClientError> {
@@ -197,7 +199,8 @@ impl Hand {
             client_id: self.client_id,
             sequence: self.sequence,
             timestamp_ns: monotonic_ns(),
-            angle_deg,
+            angle_deg: if kind == setpoint_kind::ANGLE { value } else { 0.0 },
+            pressure_kpa: if kind == setpoint_kind::PRESSURE { value } else { 0.0 },
         };
         self.setpoints.send_copy(setpoint).map_err(|e| ipc("sending a setpoint")(&e))?;
         Ok(self.sequence)
@@ -223,16 +226,16 @@ impl Hand {
         }
     }
 
-    /// Sends a setpoint and waits for its verdict.
+    /// Sends a setpoint (`value` as for `send`) and waits for its verdict.
     pub fn command(
         &mut self,
         finger: &str,
         kind: u8,
-        angle_deg: f64,
+        value: f64,
         priority: u8,
         lease_ms: u32,
     ) -> Result<(), ClientError> {
-        let sequence = self.send(finger, kind, angle_deg, priority, lease_ms)?;
+        let sequence = self.send(finger, kind, value, priority, lease_ms)?;
         self.verdict(sequence, Duration::from_secs(1))
     }
 }

@@ -309,6 +309,7 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
         sequence: 1,
         timestamp_ns: now,
         angle_deg: 20.0,
+        pressure_kpa: 0.0,
     };
     let cases = [
         (base, refusal::NONE),

@@ -50,8 +50,8 @@ proptest! {
         let finger = &config.fingers[0];
         let period = config.period_s();
         let mut controller = finger.controller(period, law, config.supply.pressure_kpa);
-        let plant = FingerPlant::new(config.plant.finger_params(finger, config.supply.pressure_kpa), seed);
-        let mut hand = SimHand::new(vec![plant], config.plant.step_us * 1e-6);
+        let plant = FingerPlant::new(config.plant_params(finger, config.supply.pressure_kpa), seed);
+        let mut hand = SimHand::new(vec![plant]);
         let mut measured = [0.0];
         let mut k = 0;
         for &(angle_deg, periods) in &setpoints {
@@ -86,9 +86,9 @@ proptest! {
     ) {
         let config = config();
         let finger = &config.fingers[0];
-        let mut plant = FingerPlant::new(config.plant.finger_params(finger, supply_kpa), seed);
+        let mut plant = FingerPlant::new(config.plant_params(finger, supply_kpa), seed);
         plant.add_leak(Leaks { orifice_conductance: orifice_ratio * 1e-10, mass_flow: leak_flow });
-        let mut hand = SimHand::new(vec![plant], 20e-6);
+        let mut hand = SimHand::new(vec![plant]);
         for &(command, periods) in &commands {
             let command = [ValveCommand::Hold, ValveCommand::Fill, ValveCommand::Vent][command as usize];
             hand.write(&[command]).unwrap();

@@ -4,8 +4,9 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Version of the payloads below; a receiver drops a payload of another version.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// Version of the payloads below; a receiver drops a payload of another version. Version 2 added
+/// pressure setpoints (`Setpoint::pressure_kpa`) and the simulated plant's true angle in telemetry.
+pub const PROTOCOL_VERSION: u16 = 2;
 /// Most fingers one hand (one daemon) drives.
 pub const MAX_FINGERS: usize = 8;
 /// Bytes of a finger name (ASCII, NUL-padded).
@@ -62,6 +63,8 @@ pub mod setpoint_kind {
     pub const RELEASE: u8 = 2;
     /// Clear the finger's latched faults.
     pub const CLEAR_FAULT: u8 = 3;
+    /// Hold the chamber at `pressure_kpa` (gauge), whatever the angle map says.
+    pub const PRESSURE: u8 = 4;
 }
 
 /// A client's command for one finger (service `setpoint`, many publishers).
@@ -84,6 +87,8 @@ pub struct Setpoint {
     /// The client's CLOCK_MONOTONIC when it sent the setpoint, ns.
     pub timestamp_ns: u64,
     pub angle_deg: f64,
+    /// For kind `PRESSURE`: the chamber pressure to hold, kPa gauge.
+    pub pressure_kpa: f64,
 }
 
 /// Why a setpoint was refused.
@@ -148,6 +153,8 @@ pub mod mode {
     pub const FAULTED: u8 = 2;
     /// Nobody holds the finger and its safe action is to hold: both valves closed.
     pub const HOLDING: u8 = 3;
+    /// Following a pressure setpoint.
+    pub const TRACKING_PRESSURE: u8 = 4;
 }
 
 /// Fault flags (bits), latched until cleared.
@@ -209,6 +216,8 @@ pub struct FingerTelemetry {
     pub k1: u8,
     pub k2: u8,
     pub _reserved: u8,
+    /// The simulated plant's true bending angle (NaN on hardware, where only the estimate exists).
+    pub theta_true_deg: f64,
 }
 
 /// Timing of the loop, per telemetry sample.
@@ -362,11 +371,11 @@ mod tests {
     #[test]
     fn layouts_are_what_docs_ipc_md_says() {
         assert_eq!(std::mem::size_of::<FingerName>(), 16);
-        assert_eq!(std::mem::size_of::<Setpoint>(), 56);
+        assert_eq!(std::mem::size_of::<Setpoint>(), 64);
         assert_eq!(std::mem::size_of::<SetpointReply>(), 8 + 8 + 8 + 16 + REASON_LEN);
-        assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8);
+        assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8 + 8);
         assert_eq!(std::mem::size_of::<LoopTiming>(), 32);
-        assert_eq!(std::mem::size_of::<Telemetry>(), 8 + 8 + 8 + 32 + MAX_FINGERS * 88);
+        assert_eq!(std::mem::size_of::<Telemetry>(), 8 + 8 + 8 + 32 + MAX_FINGERS * 96);
         assert_eq!(std::mem::size_of::<FingerStatus>(), 16 + 8 * 8 + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 * 6 + MAX_FINGERS * 88);
     }

@@ -9,12 +9,10 @@ use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{ReferenceShaper, ShaperParams};
 use crate::control::valve_realiser::ValveRealiser;
 use crate::model::angle_map::AngleMap;
-use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
 use crate::model::finger::FingerDynamics;
-use crate::model::sensor::SensorModel;
 use crate::model::valve_flow::{IsoValve, ValvePair};
-use crate::sim::plant::FingerPlantParams;
-use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
+use crate::sim::plant::{FingerPlant, FingerPlantParams, SimHand};
+use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
 
 /// Which pressure law runs a finger.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
@@ -43,13 +41,24 @@ impl Config {
     }
 
     /// The simulated hand of this configuration at its supply, finger i's noise seeded `first_seed + i`.
-    pub fn sim_hand(&self, first_seed: u64) -> crate::sim::plant::SimHand {
-        use crate::sim::plant::{FingerPlant, SimHand};
+    pub fn sim_hand(&self, first_seed: u64) -> SimHand {
         let supply = self.supply.pressure_kpa;
         let plants = (self.fingers.iter().zip(first_seed..))
-            .map(|(f, seed)| FingerPlant::new(self.plant.finger_params(f, supply), seed))
+            .map(|(f, seed)| FingerPlant::new(self.plant_params(f, supply), seed))
             .collect();
-        SimHand::new(plants, self.plant.step_us * 1e-6)
+        SimHand::new(plants)
+    }
+
+    /// The plant of a finger: `[plant]` with the finger's `[finger.plant]`.
+    pub fn finger_plant(&self, finger: &FingerConfig) -> PlantConfig {
+        self.plant.with(&finger.plant)
+    }
+
+    /// The physical truth of a simulated finger at a supply pressure (kPa gauge).
+    pub fn plant_params(&self, finger: &FingerConfig, supply_kpa: f64) -> FingerPlantParams {
+        let plant = self.finger_plant(finger);
+        let map = plant.angle_map(&finger.calibration).expect("the true angle map is validated with the configuration");
+        plant.finger_params(map, supply_kpa)
     }
 }
 
@@ -101,47 +110,5 @@ impl FingerConfig {
         };
         let realiser = ValveRealiser::new(periods(m.valve_min_on_ms) as u32);
         FingerController::new(self.angle_map(), shaper, pressure_law, realiser, kpa_to_pa(self.limits.max_pressure_kpa))
-    }
-}
-
-impl PlantConfig {
-    /// The physical truth of a simulated finger: this rig's physics with the finger's calibration.
-    pub fn finger_params(&self, finger: &FingerConfig, supply_kpa: f64) -> FingerPlantParams {
-        let chamber_area = std::f64::consts::PI * mm_to_m(self.chamber_diameter_mm / 2.0).powi(2);
-        let body_area = std::f64::consts::PI * mm_to_m(self.body_diameter_mm / 2.0).powi(2) - chamber_area;
-        let geometry = ChamberGeometry {
-            dead_volume: ml_to_m3(self.dead_volume_ml),
-            chamber_area,
-            chamber_length: mm_to_m(self.chamber_length_mm),
-            body_area,
-            young_modulus: mpa_to_pa(self.young_modulus_mpa),
-        };
-        let gas = Gas {
-            polytropic_k: self.polytropic_k,
-            gas_constant: AIR_GAS_CONSTANT,
-            temperature_k: self.gas_temperature_k,
-        };
-        let valve = IsoValve { conductance: self.valve_conductance, critical_ratio: self.valve_critical_ratio };
-        FingerPlantParams {
-            chamber: Chamber { geometry, gas },
-            valves: ValvePair {
-                inlet: valve,
-                outlet: valve,
-                supply_pa: kpa_to_pa(supply_kpa),
-                temperature_k: self.gas_temperature_k,
-            },
-            valve_delay_s: self.valve_delay_ms * 1e-3,
-            valve_min_on_s: self.valve_min_on_ms * 1e-3,
-            dynamics: FingerDynamics {
-                natural_frequency: 2.0 * std::f64::consts::PI * self.finger_natural_hz,
-                damping: self.finger_damping,
-            },
-            map: finger.angle_map(),
-            sensor: SensorModel {
-                bits: self.sensor_bits,
-                full_scale_pa: kpa_to_pa(self.sensor_full_scale_kpa),
-                noise_std_pa: kpa_to_pa(self.sensor_noise_kpa),
-            },
-        }
     }
 }

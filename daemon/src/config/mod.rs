@@ -3,6 +3,7 @@
 
 mod build;
 mod hardware;
+mod plant;
 mod validate;
 
 use serde::Deserialize;
@@ -13,6 +14,7 @@ use crate::toml_input::{InputError, Source, read_file};
 
 pub use build::ControllerKind;
 pub use hardware::{AdcConfig, AdcKind, BackendKind, HardwareConfig, SensorConfig, ShutdownValves, ValvesConfig};
+pub use plant::{PlantConfig, PlantOverrides};
 
 /// The simulated finger of `config/sim.toml`, built in: what `fingerd simulate` uses without
 /// `--config`.
@@ -66,53 +68,6 @@ impl Default for SupplyConfig {
     }
 }
 
-/// The physics of the simulated rig (used by the simulated backend only).
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct PlantConfig {
-    pub step_us: f64,
-    pub valve_conductance: f64,
-    pub valve_critical_ratio: f64,
-    pub valve_delay_ms: f64,
-    pub valve_min_on_ms: f64,
-    pub dead_volume_ml: f64,
-    pub chamber_length_mm: f64,
-    pub chamber_diameter_mm: f64,
-    pub body_diameter_mm: f64,
-    pub young_modulus_mpa: f64,
-    pub polytropic_k: f64,
-    pub gas_temperature_k: f64,
-    pub finger_natural_hz: f64,
-    pub finger_damping: f64,
-    pub sensor_bits: u32,
-    pub sensor_full_scale_kpa: f64,
-    pub sensor_noise_kpa: f64,
-}
-
-impl Default for PlantConfig {
-    fn default() -> Self {
-        Self {
-            step_us: 20.0,
-            valve_conductance: 1e-10,
-            valve_critical_ratio: 0.3,
-            valve_delay_ms: 1.0,
-            valve_min_on_ms: 1.0,
-            dead_volume_ml: 2.0,
-            chamber_length_mm: 70.0,
-            chamber_diameter_mm: 6.0,
-            body_diameter_mm: 32.0,
-            young_modulus_mpa: 0.6,
-            polytropic_k: 1.4,
-            gas_temperature_k: 297.0,
-            finger_natural_hz: 12.0,
-            finger_damping: 0.4,
-            sensor_bits: 12,
-            sensor_full_scale_kpa: 1000.0,
-            sensor_noise_kpa: 0.3,
-        }
-    }
-}
-
 /// One finger: its name, calibration, limits, what the controller knows of it, and the gains.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -133,6 +88,9 @@ pub struct FingerConfig {
     pub valves: Option<ValvesConfig>,
     /// Its pressure sensor (hardware backend).
     pub sensor: Option<SensorConfig>,
+    /// Where this finger's simulated physics departs from `[plant]`.
+    #[serde(default)]
+    pub plant: PlantOverrides,
 }
 
 #[derive(Debug, Clone, Deserialize, PartialEq)]

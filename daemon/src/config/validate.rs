@@ -1,10 +1,10 @@
 //! Semantic checks of a parsed configuration. Each failure names the key path and what is wrong.
 
-use super::{Config, FingerConfig};
+use super::{Config, FingerConfig, plant};
 use crate::control::asmc_eso::MAX_DELAY_PERIODS;
 use crate::model::angle_map::AngleMap;
 
-type Failure = (String, String);
+pub(super) type Failure = (String, String);
 
 pub(super) fn positive(key: String, value: f64) -> Result<(), Failure> {
     if value.is_finite() && value > 0.0 {
@@ -14,7 +14,7 @@ pub(super) fn positive(key: String, value: f64) -> Result<(), Failure> {
     }
 }
 
-fn non_negative(key: String, value: f64) -> Result<(), Failure> {
+pub(super) fn non_negative(key: String, value: f64) -> Result<(), Failure> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
@@ -22,7 +22,7 @@ fn non_negative(key: String, value: f64) -> Result<(), Failure> {
     }
 }
 
-fn within(key: String, value: f64, low: f64, high: f64) -> Result<(), Failure> {
+pub(super) fn within(key: String, value: f64, low: f64, high: f64) -> Result<(), Failure> {
     if value.is_finite() && value >= low && value <= high {
         Ok(())
     } else {
@@ -56,29 +56,7 @@ impl Config {
             ));
         }
         positive("supply.pressure_kpa".into(), self.supply.pressure_kpa)?;
-        let p = &self.plant;
-        within("plant.step_us".into(), p.step_us, 0.1, 1e6 / rate)?;
-        positive("plant.valve_conductance".into(), p.valve_conductance)?;
-        within("plant.valve_critical_ratio".into(), p.valve_critical_ratio, 0.0, 0.99)?;
-        non_negative("plant.valve_delay_ms".into(), p.valve_delay_ms)?;
-        non_negative("plant.valve_min_on_ms".into(), p.valve_min_on_ms)?;
-        non_negative("plant.dead_volume_ml".into(), p.dead_volume_ml)?;
-        positive("plant.chamber_length_mm".into(), p.chamber_length_mm)?;
-        positive("plant.chamber_diameter_mm".into(), p.chamber_diameter_mm)?;
-        positive("plant.body_diameter_mm".into(), p.body_diameter_mm)?;
-        if p.body_diameter_mm <= p.chamber_diameter_mm {
-            return Err(("plant.body_diameter_mm".into(), "must exceed plant.chamber_diameter_mm".into()));
-        }
-        positive("plant.young_modulus_mpa".into(), p.young_modulus_mpa)?;
-        within("plant.polytropic_k".into(), p.polytropic_k, 1.0, 1.67)?;
-        positive("plant.gas_temperature_k".into(), p.gas_temperature_k)?;
-        positive("plant.finger_natural_hz".into(), p.finger_natural_hz)?;
-        positive("plant.finger_damping".into(), p.finger_damping)?;
-        if !(4..=24).contains(&p.sensor_bits) {
-            return Err(("plant.sensor_bits".into(), format!("must lie in [4, 24], got {}", p.sensor_bits)));
-        }
-        positive("plant.sensor_full_scale_kpa".into(), p.sensor_full_scale_kpa)?;
-        non_negative("plant.sensor_noise_kpa".into(), p.sensor_noise_kpa)?;
+        self.plant.validate(rate, &|key| format!("plant.{key}"))?;
         if self.fingers.is_empty() {
             return Err(("finger".into(), "at least one [[finger]] is needed".into()));
         }
@@ -89,7 +67,9 @@ impl Config {
                     format!("{:?} is already the name of finger[{j}]", finger.name),
                 ));
             }
-            finger.validate(&format!("finger[{i}]"), self)?;
+            let at = format!("finger[{i}]");
+            finger.validate(&at, self)?;
+            plant::finger_plant(&self.plant, &finger.plant, &finger.calibration, rate, &at)?;
         }
         self.validate_hardware()
     }

@@ -68,6 +68,18 @@ impl FingerController {
         self.shaper.set_setpoint(angle, stamp_s);
     }
 
+    /// A pressure setpoint (gauge Pa) instead of an angle: it is planned as the angle the map gives
+    /// it and mapped back, so the pressure reference settles on exactly this pressure whether the
+    /// map is right or not.
+    pub fn set_pressure_setpoint(&mut self, pressure_pa: f64, stamp_s: f64) {
+        self.shaper.set_setpoint(self.map.angle(pressure_pa), stamp_s);
+    }
+
+    /// The calibrated angle map the controller plans with.
+    pub fn angle_map(&self) -> &AngleMap {
+        &self.map
+    }
+
     pub fn realiser(&self) -> &ValveRealiser {
         &self.realiser
     }

@@ -6,7 +6,9 @@
 //! than `MAX_AGE_NS` away from now, is refused with a reason. A setpoint of lower priority than the
 //! finger's current owner is refused while that owner's lease runs (or forever, without a lease);
 //! equal or higher priority takes the finger over. A lease that runs out, or a release by the owner,
-//! frees the finger to its safe action (vent by default). Vent and clear-fault are always accepted.
+//! frees the finger to its safe action (vent by default). A pressure setpoint is judged like an
+//! angle, against the finger's pressure limit. Vent and clear-fault pass the version, finger,
+//! sequence and timestamp checks, and no others.
 
 use std::collections::HashMap;
 
@@ -23,6 +25,7 @@ pub struct FingerLimits {
     pub name: String,
     pub min_angle_deg: f64,
     pub max_angle_deg: f64,
+    pub max_pressure_kpa: f64,
 }
 
 /// The client holding a finger.
@@ -34,7 +37,8 @@ pub struct Owner {
     pub priority: u8,
     /// 0: no lease.
     pub lease_until_ns: u64,
-    pub angle_deg: f64,
+    /// What the owner asked for: an angle or a pressure.
+    pub target: Target,
 }
 
 /// The outcome of one setpoint.
@@ -62,7 +66,7 @@ impl FingerState {
     fn command(&self) -> FingerCommand {
         match self.owner {
             Some(o) => FingerCommand {
-                target: Target::Angle(o.angle_deg.to_radians()),
+                target: o.target,
                 lease_until_ns: o.lease_until_ns,
                 clear_faults: self.clear_faults,
                 stamp_ns: o.stamp_ns,
@@ -129,15 +133,17 @@ impl Arbiter {
                 }
                 let lease_until_ns =
                     if setpoint.lease_ms == 0 { 0 } else { now_ns + u64::from(setpoint.lease_ms) * 1_000_000 };
+                let owner = |target| Owner {
+                    client_id: setpoint.client_id,
+                    stamp_ns: setpoint.timestamp_ns,
+                    priority: setpoint.priority,
+                    lease_until_ns,
+                    target,
+                };
                 match setpoint.kind {
-                    setpoint_kind::ANGLE => {
-                        finger.owner = Some(Owner {
-                            client_id: setpoint.client_id,
-                            stamp_ns: setpoint.timestamp_ns,
-                            priority: setpoint.priority,
-                            lease_until_ns,
-                            angle_deg: setpoint.angle_deg,
-                        });
+                    setpoint_kind::ANGLE => finger.owner = Some(owner(Target::Angle(setpoint.angle_deg.to_radians()))),
+                    setpoint_kind::PRESSURE => {
+                        finger.owner = Some(owner(Target::Pressure(crate::units::kpa_to_pa(setpoint.pressure_kpa))));
                     }
                     setpoint_kind::VENT => {
                         finger.owner = None;
@@ -174,7 +180,11 @@ impl Arbiter {
         let finger = &self.fingers[index];
         if !matches!(
             s.kind,
-            setpoint_kind::ANGLE | setpoint_kind::VENT | setpoint_kind::RELEASE | setpoint_kind::CLEAR_FAULT
+            setpoint_kind::ANGLE
+                | setpoint_kind::PRESSURE
+                | setpoint_kind::VENT
+                | setpoint_kind::RELEASE
+                | setpoint_kind::CLEAR_FAULT
         ) {
             return refuse(refusal::UNKNOWN_KIND, format!("unknown setpoint kind {}", s.kind));
         }
@@ -192,20 +202,20 @@ impl Arbiter {
                 format!("timestamp {} ns is over 1 s from the daemon's clock", s.timestamp_ns),
             );
         }
-        if s.kind != setpoint_kind::ANGLE {
-            return Verdict::Accepted;
-        }
         let l = &finger.limits;
-        if !s.angle_deg.is_finite() {
-            return refuse(refusal::NOT_A_NUMBER, format!("angle {} is not a finite number", s.angle_deg));
+        let (value, unit, low, high) = match s.kind {
+            setpoint_kind::ANGLE => (s.angle_deg, "deg", l.min_angle_deg, l.max_angle_deg),
+            setpoint_kind::PRESSURE => (s.pressure_kpa, "kPa", 0.0, l.max_pressure_kpa),
+            _ => return Verdict::Accepted,
+        };
+        if !value.is_finite() {
+            let what = if s.kind == setpoint_kind::ANGLE { "angle" } else { "pressure" };
+            return refuse(refusal::NOT_A_NUMBER, format!("{what} {value} is not a finite number"));
         }
-        if s.angle_deg < l.min_angle_deg || s.angle_deg > l.max_angle_deg {
+        if value < low || value > high {
             return refuse(
                 refusal::OUT_OF_LIMITS,
-                format!(
-                    "{} deg is outside {}'s limits [{}, {}] deg",
-                    s.angle_deg, l.name, l.min_angle_deg, l.max_angle_deg
-                ),
+                format!("{value} {unit} is outside {}'s limits [{low}, {high}] {unit}", l.name),
             );
         }
         if let Some(owner) = finger.owner
@@ -250,7 +260,12 @@ mod tests {
     const NOW: u64 = 10_000_000_000;
 
     fn arbiter() -> Arbiter {
-        let limits = |name: &str| FingerLimits { name: name.into(), min_angle_deg: 0.0, max_angle_deg: 90.0 };
+        let limits = |name: &str| FingerLimits {
+            name: name.into(),
+            min_angle_deg: 0.0,
+            max_angle_deg: 90.0,
+            max_pressure_kpa: 300.0,
+        };
         Arbiter::new(vec![limits("index"), limits("thumb")])
     }
 
@@ -265,6 +280,7 @@ mod tests {
             sequence,
             timestamp_ns: NOW,
             angle_deg,
+            pressure_kpa: 0.0,
         }
     }
 
@@ -308,6 +324,20 @@ mod tests {
         assert_eq!(code(&a.submit(&setpoint(1, 10, 20.0), NOW).0), refusal::STALE_SEQUENCE, "a replay");
         assert_eq!(code(&a.submit(&setpoint(1, 9, 20.0), NOW).0), refusal::STALE_SEQUENCE, "an older one");
         assert_eq!(a.report(0).refused, 9);
+    }
+
+    #[test]
+    fn a_pressure_setpoint_is_judged_against_the_pressure_limit() {
+        let mut a = arbiter();
+        let pressure =
+            |sequence, kpa| Setpoint { kind: setpoint_kind::PRESSURE, pressure_kpa: kpa, ..setpoint(1, sequence, 0.0) };
+        let (verdict, command) = a.submit(&pressure(1, 120.0), NOW);
+        assert_eq!(verdict, Verdict::Accepted);
+        assert_eq!(command.unwrap().1.target, Target::Pressure(120e3));
+        assert_eq!(code(&a.submit(&pressure(2, 300.5), NOW).0), refusal::OUT_OF_LIMITS);
+        assert_eq!(code(&a.submit(&pressure(3, -1.0), NOW).0), refusal::OUT_OF_LIMITS);
+        assert_eq!(code(&a.submit(&pressure(4, f64::NAN), NOW).0), refusal::NOT_A_NUMBER);
+        assert_eq!(a.report(0).owner.unwrap().target, Target::Pressure(120e3), "refusals change nothing");
     }
 
     #[test]

@@ -102,6 +102,7 @@ fn serve<B: Backend + Send + 'static>(
             name: f.name.clone(),
             min_angle_deg: f.limits.min_angle_deg,
             max_angle_deg: f.limits.max_angle_deg,
+            max_pressure_kpa: f.limits.max_pressure_kpa.min(supply),
         })
         .collect();
     let mut arbiter = Arbiter::new(limits);

@@ -21,6 +21,8 @@ use crate::units::{pa_to_kpa, rad_to_deg};
 pub enum Target {
     /// Track an angle, rad.
     Angle(f64),
+    /// Track a chamber pressure, gauge Pa.
+    Pressure(f64),
     /// Vent (on request, and at start).
     Vent,
     /// The finger's configured safe action (no owner any more: released, or its lease ended).
@@ -65,11 +67,20 @@ impl FingerCommand {
 pub trait Backend: ValveBank + PressureInputs {
     /// `elapsed_s` of real time passed since the previous cycle (the simulated plant integrates it).
     fn elapse(&mut self, _elapsed_s: f64) {}
+
+    /// A finger's true bending angle, rad: known only to a simulated plant (NaN on hardware).
+    fn true_angle(&self, _finger: usize) -> f64 {
+        f64::NAN
+    }
 }
 
 impl Backend for crate::sim::plant::SimHand {
     fn elapse(&mut self, elapsed_s: f64) {
         self.advance(elapsed_s);
+    }
+
+    fn true_angle(&self, finger: usize) -> f64 {
+        self.finger(finger).angle()
     }
 }
 
@@ -168,7 +179,7 @@ impl<B: Backend> HandLoop<B> {
             let (command, report) = slot.cycle(now_ns, self.measured[i], self.backend.faults(i));
             self.valves[i] = command;
             if let Some(sample) = sample.as_mut() {
-                sample.finger[i] = report;
+                sample.finger[i] = FingerTelemetry { theta_true_deg: rad_to_deg(self.backend.true_angle(i)), ..report };
             }
         }
         if self.backend.write(&self.valves).is_err() {
@@ -208,9 +219,14 @@ impl FingerSlot {
             target => target,
         };
         let holding = target == Target::SafeAction && self.safe_action == SafeAction::Hold;
+        let stamp_s = command.stamp_ns as f64 * 1e-9;
         let mut out = match target {
             Target::Angle(angle) => {
-                self.controller.set_setpoint(angle, command.stamp_ns as f64 * 1e-9);
+                self.controller.set_setpoint(angle, stamp_s);
+                self.controller.step(measured_pa)
+            }
+            Target::Pressure(pressure_pa) => {
+                self.controller.set_pressure_setpoint(pressure_pa, stamp_s);
                 self.controller.step(measured_pa)
             }
             _ if holding => self.controller.hold(measured_pa),
@@ -233,7 +249,11 @@ impl FingerSlot {
         }
         let valve = out.command;
         let report = FingerTelemetry {
-            setpoint_deg: if let Target::Angle(angle) = target { rad_to_deg(angle) } else { 0.0 },
+            setpoint_deg: match target {
+                Target::Angle(angle) => rad_to_deg(angle),
+                Target::Pressure(pressure_pa) => rad_to_deg(self.controller.angle_map().angle(pressure_pa)),
+                _ => 0.0,
+            },
             plan_deg: rad_to_deg(out.reference.plan_angle),
             theta_est_deg: rad_to_deg(out.estimated_angle),
             p_ref_kpa: pa_to_kpa(out.reference.pressure),
@@ -247,12 +267,14 @@ impl FingerSlot {
             mode: match target {
                 _ if self.latched != 0 => mode::FAULTED,
                 Target::Angle(_) => mode::TRACKING,
+                Target::Pressure(_) => mode::TRACKING_PRESSURE,
                 _ if holding => mode::HOLDING,
                 _ => mode::VENTED,
             },
             k1: valve.k1().into(),
             k2: valve.k2().into(),
             _reserved: 0,
+            theta_true_deg: f64::NAN,
         };
         (valve, report)
     }
@@ -307,9 +329,8 @@ mod tests {
                 safe_action,
             })
             .collect();
-        let plants =
-            (0..fingers).map(|i| FingerPlant::new(config.plant.finger_params(finger, 380.0), i as u64)).collect();
-        let rig = Rig { hand: SimHand::new(plants, 20e-6), sensor_dead: false };
+        let plants = (0..fingers).map(|i| FingerPlant::new(config.plant_params(finger, 380.0), i as u64)).collect();
+        let rig = Rig { hand: SimHand::new(plants), sensor_dead: false };
         HandLoop::new(controllers, rig, 1, queue_len)
     }
 

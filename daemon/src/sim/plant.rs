@@ -27,6 +27,8 @@ pub struct FingerPlantParams {
     pub dynamics: FingerDynamics,
     pub map: AngleMap,
     pub sensor: SensorModel,
+    /// Integration step, s.
+    pub step_s: f64,
 }
 
 /// One simulated finger.
@@ -86,9 +88,18 @@ impl FingerPlant {
         self.params.sensor.read(self.pressure_pa, noise)
     }
 
-    /// Integrates from `now_s` over `dt` (explicit Euler on the pressure, which cannot pass the
+    /// Integrates from `start_s` over `duration_s` in whole steps of about `step_s`.
+    fn advance(&mut self, start_s: f64, duration_s: f64) {
+        let steps = (duration_s / self.params.step_s).round().max(1.0) as u64;
+        let dt = duration_s / steps as f64;
+        for i in 0..steps {
+            self.integrate(start_s + i as f64 * dt, dt);
+        }
+    }
+
+    /// One step from `now_s` over `dt` (explicit Euler on the pressure, which cannot pass the
     /// supply nor fall below atmosphere).
-    fn advance(&mut self, now_s: f64, dt: f64) {
+    fn integrate(&mut self, now_s: f64, dt: f64) {
         let p = self.pressure_pa;
         let valves = &self.params.valves;
         let mut flow = 0.0;
@@ -111,13 +122,11 @@ impl FingerPlant {
 pub struct SimHand {
     fingers: Vec<FingerPlant>,
     now_s: f64,
-    step_s: f64,
 }
 
 impl SimHand {
-    /// `step_s`: the plant's integration step (20 µs by default).
-    pub fn new(fingers: Vec<FingerPlant>, step_s: f64) -> Self {
-        Self { fingers, now_s: 0.0, step_s }
+    pub fn new(fingers: Vec<FingerPlant>) -> Self {
+        Self { fingers, now_s: 0.0 }
     }
 
     pub fn finger(&self, index: usize) -> &FingerPlant {
@@ -132,18 +141,12 @@ impl SimHand {
         self.now_s
     }
 
-    /// Advances the plant by `duration_s` in whole integration steps.
+    /// Advances the plant by `duration_s`, each finger in whole steps of its own.
     pub fn advance(&mut self, duration_s: f64) {
-        let steps = (duration_s / self.step_s).round().max(1.0) as u64;
-        let dt = duration_s / steps as f64;
-        let start = self.now_s;
-        for i in 0..steps {
-            let t = start + i as f64 * dt;
-            for finger in &mut self.fingers {
-                finger.advance(t, dt);
-            }
+        for finger in &mut self.fingers {
+            finger.advance(self.now_s, duration_s);
         }
-        self.now_s = start + duration_s;
+        self.now_s += duration_s;
     }
 }
 

@@ -21,7 +21,8 @@ pub struct Setup<'a> {
     pub seed: u64,
 }
 
-/// One control period, as written to the CSV. The first nine columns are a contract.
+/// One control period, as written to the CSV. The first nine columns are a contract; further ones
+/// are only ever added.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Row {
     pub t_s: f64,
@@ -31,8 +32,12 @@ pub struct Row {
     pub p_ref_kpa: f64,
     pub p_kpa: f64,
     pub p_meas_kpa: f64,
+    /// The valve commands.
     pub k1: u8,
     pub k2: u8,
+    /// The valves' physical states (after their delay and minimum pulse).
+    pub k1_open: u8,
+    pub k2_open: u8,
     /// The shaped angle plan the reference follows.
     pub theta_plan_deg: f64,
     /// ESO pressure estimate z1.
@@ -56,8 +61,8 @@ pub struct RunSummary {
 /// Runs `scenario` and hands every period's row to `sink`.
 pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -> RunSummary {
     let period = setup.config.period_s();
-    let plant_params = setup.config.plant.finger_params(setup.finger, setup.supply_kpa);
-    let mut hand = SimHand::new(vec![FingerPlant::new(plant_params, setup.seed)], setup.config.plant.step_us * 1e-6);
+    let plant_params = setup.config.plant_params(setup.finger, setup.supply_kpa);
+    let mut hand = SimHand::new(vec![FingerPlant::new(plant_params, setup.seed)]);
     let mut controller: FingerController = setup.finger.controller(period, setup.law, setup.supply_kpa);
     let mut leaks_opened = 0;
     let mut leaks = scenario.leaks.clone();
@@ -80,6 +85,7 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
         let out = controller.step(measured[0]);
         hand.write(&[out.command]).expect("one valve pair per simulated finger");
         let plant = hand.finger(0);
+        let (k1_open, k2_open) = plant.valves_open();
         sink(&Row {
             t_s: t,
             theta_ref_deg: setpoint_deg,
@@ -90,6 +96,8 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
             p_meas_kpa: pa_to_kpa(measured[0]),
             k1: out.command.k1().into(),
             k2: out.command.k2().into(),
+            k1_open: k1_open.into(),
+            k2_open: k2_open.into(),
             theta_plan_deg: rad_to_deg(out.reference.plan_angle),
             z1_kpa: pa_to_kpa(out.law.z1),
             z2_kpa_per_s: pa_to_kpa(out.law.z2),

@@ -1,0 +1,260 @@
+//! `[plant]` and `[finger.plant]`: the physical truth of the simulated rig, which the controller does
+//! not see. Every key is declared once below, with its default; a finger's `[finger.plant]` may set
+//! any of them for that finger alone. The true angle map defaults to the finger's calibration, so a
+//! simulated finger bends as its calibration says unless the plant is told otherwise.
+
+use serde::Deserialize;
+
+use super::CalibrationConfig;
+use super::validate::{Failure, within};
+use crate::model::angle_map::AngleMap;
+use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
+use crate::model::finger::FingerDynamics;
+use crate::model::sensor::SensorModel;
+use crate::model::valve_flow::{IsoValve, ValvePair};
+use crate::sim::plant::FingerPlantParams;
+use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
+
+/// Declares the plant's keys once: `PlantConfig` (every key, with its default), `PlantOverrides`
+/// (every key optional) and the merge of the two.
+macro_rules! plant_keys {
+    ($($(#[$doc:meta])* $key:ident: $ty:ty = $default:expr,)*) => {
+        /// The physics of the simulated rig (the simulated backend only).
+        #[derive(Debug, Clone, Deserialize, PartialEq)]
+        #[serde(deny_unknown_fields, default)]
+        pub struct PlantConfig {
+            $($(#[$doc])* pub $key: $ty,)*
+        }
+
+        impl Default for PlantConfig {
+            fn default() -> Self {
+                Self { $($key: $default,)* }
+            }
+        }
+
+        /// A finger's departures from `[plant]`: any plant key, for that finger alone.
+        #[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+        #[serde(deny_unknown_fields)]
+        pub struct PlantOverrides {
+            $(#[serde(default)] pub $key: Option<$ty>,)*
+        }
+
+        impl PlantOverrides {
+            /// Whether the finger sets `key` itself.
+            fn sets(&self, key: &str) -> bool {
+                false $(|| (key == stringify!($key) && self.$key.is_some()))*
+            }
+        }
+
+        impl PlantConfig {
+            /// This plant with a finger's overrides applied.
+            pub fn with(&self, overrides: &PlantOverrides) -> Self {
+                Self { $($key: overrides.$key.unwrap_or(self.$key),)* }
+            }
+        }
+    };
+}
+
+plant_keys! {
+    /// Integration step, µs.
+    step_us: f64 = 20.0,
+    /// ISO 6358 sonic conductance C of K1 and K2, m³/(s·Pa).
+    valve_conductance: f64 = 1e-10,
+    /// ISO 6358 critical pressure ratio b.
+    valve_critical_ratio: f64 = 0.3,
+    /// Valve response delay, ms.
+    valve_delay_ms: f64 = 1.0,
+    /// Minimum useful pulse, ms.
+    valve_min_on_ms: f64 = 1.0,
+    /// Tubing, fittings and sensor port, mL.
+    dead_volume_ml: f64 = 2.0,
+    chamber_length_mm: f64 = 70.0,
+    chamber_diameter_mm: f64 = 6.0,
+    body_diameter_mm: f64 = 32.0,
+    young_modulus_mpa: f64 = 0.6,
+    polytropic_k: f64 = 1.4,
+    gas_temperature_k: f64 = 297.0,
+    finger_natural_hz: f64 = 12.0,
+    finger_damping: f64 = 0.4,
+    sensor_bits: u32 = 12,
+    sensor_full_scale_kpa: f64 = 1000.0,
+    sensor_noise_kpa: f64 = 0.3,
+    /// The true angle map's μ1, deg/MPa² (absent: the finger's calibration).
+    angle_mu1: Option<f64> = None,
+    /// The true angle map's μ2, deg/MPa (absent: the finger's calibration).
+    angle_mu2: Option<f64> = None,
+    /// The true angle map's dead zone, MPa (absent: the finger's calibration).
+    angle_dead_zone_mpa: Option<f64> = None,
+}
+
+impl PlantConfig {
+    /// The true angle map: the plant's keys where set, else the finger's calibration.
+    pub fn angle_map(
+        &self,
+        calibration: &CalibrationConfig,
+    ) -> Result<AngleMap, crate::model::angle_map::AngleMapError> {
+        AngleMap::from_calibration(
+            self.angle_mu1.unwrap_or(calibration.mu1),
+            self.angle_mu2.unwrap_or(calibration.mu2),
+            self.angle_dead_zone_mpa.unwrap_or(calibration.dead_zone_mpa),
+        )
+    }
+
+    /// The physical truth of one simulated finger at a supply pressure (kPa gauge); `map` is its
+    /// true angle map.
+    pub fn finger_params(&self, map: AngleMap, supply_kpa: f64) -> FingerPlantParams {
+        let chamber_area = std::f64::consts::PI * mm_to_m(self.chamber_diameter_mm / 2.0).powi(2);
+        let body_area = std::f64::consts::PI * mm_to_m(self.body_diameter_mm / 2.0).powi(2) - chamber_area;
+        let geometry = ChamberGeometry {
+            dead_volume: ml_to_m3(self.dead_volume_ml),
+            chamber_area,
+            chamber_length: mm_to_m(self.chamber_length_mm),
+            body_area,
+            young_modulus: mpa_to_pa(self.young_modulus_mpa),
+        };
+        let gas = Gas {
+            polytropic_k: self.polytropic_k,
+            gas_constant: AIR_GAS_CONSTANT,
+            temperature_k: self.gas_temperature_k,
+        };
+        let valve = IsoValve { conductance: self.valve_conductance, critical_ratio: self.valve_critical_ratio };
+        FingerPlantParams {
+            chamber: Chamber { geometry, gas },
+            valves: ValvePair {
+                inlet: valve,
+                outlet: valve,
+                supply_pa: kpa_to_pa(supply_kpa),
+                temperature_k: self.gas_temperature_k,
+            },
+            valve_delay_s: self.valve_delay_ms * 1e-3,
+            valve_min_on_s: self.valve_min_on_ms * 1e-3,
+            dynamics: FingerDynamics {
+                natural_frequency: 2.0 * std::f64::consts::PI * self.finger_natural_hz,
+                damping: self.finger_damping,
+            },
+            map,
+            sensor: SensorModel {
+                bits: self.sensor_bits,
+                full_scale_pa: kpa_to_pa(self.sensor_full_scale_kpa),
+                noise_std_pa: kpa_to_pa(self.sensor_noise_kpa),
+            },
+            step_s: self.step_us * 1e-6,
+        }
+    }
+
+    /// Checks every key but the angle map; `key` names a key for the error (`plant.…` or
+    /// `finger[i].plant.…`).
+    pub(super) fn validate(&self, rate_hz: f64, key: &dyn Fn(&str) -> String) -> Result<(), Failure> {
+        within(key("step_us"), self.step_us, 0.1, 1e6 / rate_hz)?;
+        // Bounds wide enough for any rig, narrow enough that the integration stays meaningful.
+        within(key("valve_conductance"), self.valve_conductance, 1e-13, 1e-7)?;
+        within(key("valve_critical_ratio"), self.valve_critical_ratio, 0.0, 0.99)?;
+        within(key("valve_delay_ms"), self.valve_delay_ms, 0.0, 100.0)?;
+        within(key("valve_min_on_ms"), self.valve_min_on_ms, 0.0, 100.0)?;
+        within(key("dead_volume_ml"), self.dead_volume_ml, 0.0, 1000.0)?;
+        within(key("chamber_length_mm"), self.chamber_length_mm, 1.0, 1000.0)?;
+        within(key("chamber_diameter_mm"), self.chamber_diameter_mm, 0.1, 100.0)?;
+        within(key("body_diameter_mm"), self.body_diameter_mm, 0.1, 500.0)?;
+        if self.body_diameter_mm <= self.chamber_diameter_mm {
+            return Err((key("body_diameter_mm"), format!("must exceed {}", key("chamber_diameter_mm"))));
+        }
+        within(key("young_modulus_mpa"), self.young_modulus_mpa, 0.01, 1000.0)?;
+        within(key("polytropic_k"), self.polytropic_k, 1.0, 1.67)?;
+        within(key("gas_temperature_k"), self.gas_temperature_k, 200.0, 400.0)?;
+        within(key("finger_natural_hz"), self.finger_natural_hz, 0.1, 1000.0)?;
+        within(key("finger_damping"), self.finger_damping, 0.01, 10.0)?;
+        if !(4..=24).contains(&self.sensor_bits) {
+            return Err((key("sensor_bits"), format!("must lie in [4, 24], got {}", self.sensor_bits)));
+        }
+        within(key("sensor_full_scale_kpa"), self.sensor_full_scale_kpa, 1.0, 100_000.0)?;
+        within(key("sensor_noise_kpa"), self.sensor_noise_kpa, 0.0, 100.0)?;
+        Ok(())
+    }
+}
+
+/// The plant of finger `at` (`finger[i]`): `[plant]` with its `[finger.plant]`, every key checked
+/// and named where it was set.
+pub(super) fn finger_plant(
+    plant: &PlantConfig,
+    overrides: &PlantOverrides,
+    calibration: &CalibrationConfig,
+    rate_hz: f64,
+    at: &str,
+) -> Result<PlantConfig, Failure> {
+    let merged = plant.with(overrides);
+    let key = |name: &str| if overrides.sets(name) { format!("{at}.plant.{name}") } else { format!("plant.{name}") };
+    merged.validate(rate_hz, &key)?;
+    for (name, value) in [
+        ("angle_mu1", merged.angle_mu1),
+        ("angle_mu2", merged.angle_mu2),
+        ("angle_dead_zone_mpa", merged.angle_dead_zone_mpa),
+    ] {
+        if let Some(v) = value
+            && !v.is_finite()
+        {
+            return Err((key(name), format!("must be a finite number, got {v}")));
+        }
+    }
+    merged.angle_map(calibration).map_err(|e| {
+        let set = ["angle_mu1", "angle_mu2", "angle_dead_zone_mpa"]
+            .into_iter()
+            .find(|k| overrides.sets(k) || plant_sets(plant, k));
+        (set.map_or_else(|| format!("{at}.calibration"), key), format!("the true angle map: {e}"))
+    })?;
+    Ok(merged)
+}
+
+/// Whether `[plant]` itself sets one of the optional angle keys.
+fn plant_sets(plant: &PlantConfig, key: &str) -> bool {
+    match key {
+        "angle_mu1" => plant.angle_mu1.is_some(),
+        "angle_mu2" => plant.angle_mu2.is_some(),
+        "angle_dead_zone_mpa" => plant.angle_dead_zone_mpa.is_some(),
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::config::Config;
+
+    fn parse(text: &str) -> Result<Config, crate::toml_input::InputError> {
+        Config::parse(text, "t.toml")
+    }
+
+    #[test]
+    fn a_finger_overrides_plant_keys_for_itself_alone() {
+        let config = parse(
+            "[plant]\nvalve_delay_ms = 2.0\n[[finger]]\nname = \"a\"\n[finger.plant]\nvalve_conductance = 7e-11\n\
+             angle_mu1 = 1000.0\n[[finger]]\nname = \"b\"\n",
+        )
+        .unwrap();
+        let a = config.finger_plant(&config.fingers[0]);
+        let b = config.finger_plant(&config.fingers[1]);
+        assert_eq!((a.valve_conductance, a.valve_delay_ms, a.angle_mu1), (7e-11, 2.0, Some(1000.0)));
+        assert_eq!((b.valve_conductance, b.valve_delay_ms, b.angle_mu1), (1e-10, 2.0, None));
+    }
+
+    #[test]
+    fn the_true_map_defaults_to_the_calibration() {
+        let config = parse("[[finger]]\nname = \"a\"\n[finger.calibration]\nmu1 = 1300.0\n").unwrap();
+        let plant = config.finger_plant(&config.fingers[0]);
+        assert_eq!(plant.angle_map(&config.fingers[0].calibration).unwrap(), config.fingers[0].angle_map());
+        let config = parse("[plant]\nangle_mu2 = 4.0\n[[finger]]\nname = \"a\"\n").unwrap();
+        let plant = config.finger_plant(&config.fingers[0]);
+        assert_ne!(plant.angle_map(&config.fingers[0].calibration).unwrap(), config.fingers[0].angle_map());
+    }
+
+    #[test]
+    fn bad_plant_keys_are_named_where_they_were_set() {
+        let e = parse("[[finger]]\nname = \"a\"\n[finger.plant]\nvalve_delay_ms = -1.0\n").unwrap_err();
+        assert_eq!((e.key.as_str(), e.line), ("finger[0].plant.valve_delay_ms", Some(4)));
+        let e = parse("[plant]\nvalve_conductance = 1e308\n[[finger]]\nname = \"a\"\n").unwrap_err();
+        assert_eq!((e.key.as_str(), e.line), ("plant.valve_conductance", Some(2)));
+        let e = parse("[[finger]]\nname = \"a\"\n[finger.plant]\nangle_mu2 = -500.0\n").unwrap_err();
+        assert_eq!(e.key, "finger[0].plant.angle_mu2");
+        assert!(e.message.contains("true angle map"), "{}", e.message);
+        let e = parse("[[finger]]\nname = \"a\"\n[finger.plant]\nspeed = 1.0\n").unwrap_err();
+        assert_eq!(e.key, "finger[0].plant.speed");
+    }
+}
