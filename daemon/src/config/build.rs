@@ -7,7 +7,7 @@ use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
 use crate::control::finger_controller::{FingerController, PressureLaw};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{ReferenceShaper, ShaperParams};
-use crate::control::valve_realiser::ValveRealiser;
+use crate::control::valve_realiser::{Pacing, ValveRealiser};
 use crate::model::angle_map::AngleMap;
 use crate::model::finger::FingerDynamics;
 use crate::model::valve_flow::{IsoValve, ValvePair};
@@ -84,7 +84,13 @@ impl FingerConfig {
         let finger =
             FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * m.natural_hz, damping: m.damping };
         let max_pressure_pa = kpa_to_pa(self.limits.max_pressure_kpa.min(supply_kpa));
-        let shaper_params = ShaperParams { flow_margin: g.flow_margin, max_pressure_pa, shaper: g.shaper };
+        let shaper_params = ShaperParams {
+            flow_margin: g.flow_margin,
+            max_pressure_pa,
+            shaper: g.shaper,
+            shaper_frequency_ratio: g.shaper_frequency_ratio,
+            look_ahead_s: 0.5 * g.pulse_gap_ms * 1e-3,
+        };
         let shaper = ReferenceShaper::new(self.angle_map(), finger, valves, b_hat, shaper_params, period_s);
         let periods = |ms: f64| (ms * 1e-3 / period_s).round() as usize;
         let pressure_law = match law {
@@ -101,6 +107,7 @@ impl FingerConfig {
                     close_periods: g.close_periods,
                     reverse_rest_s: g.reverse_rest_ms * 1e-3,
                     min_on_s: m.valve_min_on_ms * 1e-3,
+                    noise_band_sigmas: g.noise_band_sigmas,
                 };
                 PressureLaw::AsmcEso(Box::new(AsmcEso::new(gains, valves, b_hat, period_s, periods(m.valve_delay_ms))))
             }
@@ -108,7 +115,8 @@ impl FingerConfig {
                 PressureLaw::Hysteresis(Hysteresis { band_pa: kpa_to_pa(g.hysteresis_band_kpa) })
             }
         };
-        let realiser = ValveRealiser::new(periods(m.valve_min_on_ms) as u32);
+        let pacing = Pacing { openings_per_s: g.max_openings_per_s, burst: g.opening_burst };
+        let realiser = ValveRealiser::new(periods(m.valve_min_on_ms) as u32, pacing, period_s);
         FingerController::new(self.angle_map(), shaper, pressure_law, realiser, kpa_to_pa(self.limits.max_pressure_kpa))
     }
 }

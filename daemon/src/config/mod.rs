@@ -168,6 +168,11 @@ pub struct ControllerConfig {
     pub reverse_rest_ms: f64,
     pub flow_margin: f64,
     pub shaper: ShaperKind,
+    pub shaper_frequency_ratio: f64,
+    pub pulse_gap_ms: f64,
+    pub max_openings_per_s: f64,
+    pub opening_burst: f64,
+    pub noise_band_sigmas: f64,
     pub hysteresis_band_kpa: f64,
 }
 
@@ -187,6 +192,11 @@ impl Default for ControllerConfig {
             reverse_rest_ms: 2.0,
             flow_margin: 0.85,
             shaper: ShaperKind::Zvd,
+            shaper_frequency_ratio: 0.9,
+            pulse_gap_ms: 10.0,
+            max_openings_per_s: 60.0,
+            opening_burst: 60.0,
+            noise_band_sigmas: 3.0,
             hysteresis_band_kpa: 1.0,
         }
     }

@@ -132,6 +132,11 @@ impl FingerConfig {
         within(format!("{at}.controller.reverse_rest_ms"), g.reverse_rest_ms, 0.0, 1000.0)?;
         within(format!("{at}.controller.close_periods"), g.close_periods, 0.0, 100.0)?;
         within(format!("{at}.controller.flow_margin"), g.flow_margin, 0.05, 1.0)?;
+        within(format!("{at}.controller.shaper_frequency_ratio"), g.shaper_frequency_ratio, 0.5, 1.5)?;
+        within(format!("{at}.controller.pulse_gap_ms"), g.pulse_gap_ms, 0.0, 100.0)?;
+        within(format!("{at}.controller.max_openings_per_s"), g.max_openings_per_s, 1.0, 10_000.0)?;
+        within(format!("{at}.controller.opening_burst"), g.opening_burst, 1.0, 1000.0)?;
+        within(format!("{at}.controller.noise_band_sigmas"), g.noise_band_sigmas, 0.0, 20.0)?;
         positive(format!("{at}.controller.hysteresis_band_kpa"), g.hysteresis_band_kpa)?;
         Ok(())
     }

@@ -8,6 +8,7 @@
 //! predict the pressure when the new command takes effect, and the sliding variable is taken there.
 
 use crate::control::eso::Eso;
+use crate::control::reference::Reference;
 use crate::control::valve_command::ValveCommand;
 use crate::control::valve_realiser::{HoldBand, ValveRealiser};
 use crate::model::valve_flow::ValvePair;
@@ -39,7 +40,12 @@ pub struct AsmcEsoGains {
     pub close_periods: f64,
     /// Minimum on-time of the valves, s.
     pub min_on_s: f64,
+    /// The hold band is at least this many standard deviations of the pressure estimate's noise.
+    pub noise_band_sigmas: f64,
 }
+
+/// Time constant of the measurement-noise estimate, s.
+const NOISE_TIME_CONSTANT_S: f64 = 0.2;
 
 /// Diagnostics of one step.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -67,6 +73,8 @@ pub struct AsmcEso {
     last_measurement: Option<f64>,
     e_hat: f64,
     sliding: f64,
+    /// Variance of the observer's innovation while the valves rest, Pa².
+    innovation_variance: f64,
 }
 
 impl AsmcEso {
@@ -84,6 +92,7 @@ impl AsmcEso {
             last_measurement: None,
             e_hat: 0.0,
             sliding: 0.0,
+            innovation_variance: 0.0,
         }
     }
 
@@ -98,21 +107,28 @@ impl AsmcEso {
         AsmcEsoState { z1: self.eso.z1, z2: self.eso.z2, e_hat: self.e_hat, sliding: self.sliding }
     }
 
-    /// One control period: a measured gauge pressure and the pressure reference and its rate (Pa,
-    /// Pa/s). Returns the command for the valves, realised through `realiser`.
-    pub fn step(
-        &mut self,
-        measured_pa: f64,
-        reference_pa: f64,
-        reference_rate: f64,
-        realiser: &mut ValveRealiser,
-    ) -> ValveCommand {
+    /// The standard deviation of the pressure estimate z1 due to sensor noise, Pa: the observer
+    /// passes about 1.25·ω0·h of the measurement's variance (two poles at −ω0).
+    pub fn estimate_noise_pa(&self) -> f64 {
+        (1.25 * self.gains.observer_bandwidth * self.period_s * self.innovation_variance).sqrt()
+    }
+
+    /// One control period: a measured gauge pressure and the shaped reference. Returns the command
+    /// for the valves, realised through `realiser`.
+    pub fn step(&mut self, measured_pa: f64, reference: &Reference, realiser: &mut ValveRealiser) -> ValveCommand {
+        let (reference_pa, reference_rate) = (reference.pressure, reference.pressure_rate);
         let h = self.period_s;
         match self.last_measurement {
             None => self.eso.reset(measured_pa),
             Some(previous) => {
                 let delivered = self.history[self.history_head];
                 let flow = self.valves.flow(delivered, self.eso.z1.max(0.0));
+                let resting = self.history.iter().all(|&c| c == ValveCommand::Hold);
+                if resting {
+                    let innovation = previous - self.eso.z1;
+                    let weight = h / NOISE_TIME_CONSTANT_S;
+                    self.innovation_variance += weight * (innovation * innovation - self.innovation_variance);
+                }
                 self.eso.step(previous, flow, h);
             }
         }
@@ -130,11 +146,14 @@ impl AsmcEso {
         let fill_rate = b_hat * self.valves.flow(ValveCommand::Fill, predicted).max(0.0);
         let vent_rate = -b_hat * self.valves.flow(ValveCommand::Vent, predicted).min(0.0);
         let pulse_pa = fill_rate.max(vent_rate) * g.min_on_s;
+        let lead = reference.pressure_ahead - reference_pa;
         let band = HoldBand {
-            open_pa: g.hold_band_pulses * pulse_pa,
+            open_pa: (g.hold_band_pulses * pulse_pa).max(g.noise_band_sigmas * self.estimate_noise_pa()),
             reverse_pa: 0.5 * pulse_pa,
             rest_periods: (g.reverse_rest_s / h).round() as u32,
             close_periods: g.close_periods,
+            lead_fill_pa: lead.max(0.0),
+            lead_vent_pa: (-lead).max(0.0),
         };
         let command = realiser.realise(rate_wanted, g.sliding_gain, fill_rate, vent_rate, band, h);
         self.push_history(command);

@@ -123,7 +123,7 @@ impl FingerController {
         let reference = self.shaper.step();
         let (command, law, estimate_pa) = match &mut self.law {
             PressureLaw::AsmcEso(law) => {
-                let command = law.step(measured_pa, reference.pressure, reference.pressure_rate, &mut self.realiser);
+                let command = law.step(measured_pa, &reference, &mut self.realiser);
                 let state = law.state();
                 (command, state, state.z1)
             }

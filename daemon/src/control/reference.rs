@@ -11,7 +11,9 @@
 //!   shaped static angle is monotone, stays within the valves' rate, and leaves the finger at rest
 //!   on the new angle once the shaper has passed.
 //! - The pressure reference is the map's inverse of θ_s, clamped to the finger's pressure limit; its
-//!   rate is the backward difference.
+//!   rate is the backward difference. The reference a short time ahead (the setpoint held, streamed
+//!   motion extrapolated) is reported too: valve pulses aim at it, so that a train of pulses
+//!   straddles a moving reference instead of trailing it, and none aims past where a step ends.
 //! - The plan — the angle the finger model reaches when driven by θ_s — is reported alongside.
 
 use crate::control::input_shaper::{InputShaper, ShaperKind};
@@ -30,6 +32,10 @@ pub struct ShaperParams {
     pub max_pressure_pa: f64,
     /// The input shaper that steps pass through.
     pub shaper: ShaperKind,
+    /// The shaper is designed for this fraction of the model's natural frequency.
+    pub shaper_frequency_ratio: f64,
+    /// How far ahead `Reference::pressure_ahead` looks, s.
+    pub look_ahead_s: f64,
 }
 
 /// One sample of the shaped reference.
@@ -41,6 +47,9 @@ pub struct Reference {
     pub pressure: f64,
     /// Its rate, Pa/s.
     pub pressure_rate: f64,
+    /// The pressure reference `look_ahead_s` from now if the setpoint holds (or keeps its streamed
+    /// motion), gauge Pa.
+    pub pressure_ahead: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -82,7 +91,7 @@ impl ReferenceShaper {
             setpoint_stamp_s: 0.0,
             stream: SetpointStream::default(),
             jumps_limited: 0.0,
-            shaper: InputShaper::new(params.shaper, finger, period_s),
+            shaper: InputShaper::new(params.shaper, finger, params.shaper_frequency_ratio, period_s),
             plan: FingerState::default(),
             pressure: 0.0,
         }
@@ -121,7 +130,15 @@ impl ReferenceShaper {
         let pressure = self.map.pressure(static_angle).min(self.params.max_pressure_pa);
         let pressure_rate = (pressure - self.pressure) / h;
         self.pressure = pressure;
-        Reference { plan_angle: self.plan.angle, pressure, pressure_rate }
+
+        let ahead_periods = (self.params.look_ahead_s / h).round() as usize;
+        let ahead_s = ahead_periods as f64 * h;
+        let reach = max_move * ahead_periods as f64;
+        let jumps_ahead = self.jumps_limited + (split.jumps - self.jumps_limited).clamp(-reach, reach);
+        let static_ahead =
+            self.shaper.ahead(ahead_periods, jumps_ahead) + split.followed + split.rate * ahead_s + inversion;
+        let pressure_ahead = self.map.pressure(static_ahead).min(self.params.max_pressure_pa);
+        Reference { plan_angle: self.plan.angle, pressure, pressure_rate, pressure_ahead }
     }
 
     /// Angle rates (rad/s, up and down) that the valves can follow at the current reference.
@@ -146,7 +163,13 @@ mod tests {
         let finger = FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * 12.0, damping: 0.4 };
         let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
         let valves = ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 };
-        let params = ShaperParams { flow_margin: 0.8, max_pressure_pa: 300e3, shaper: ShaperKind::Zvd };
+        let params = ShaperParams {
+            flow_margin: 0.8,
+            max_pressure_pa: 300e3,
+            shaper: ShaperKind::Zvd,
+            shaper_frequency_ratio: 1.0,
+            look_ahead_s: 5e-3,
+        };
         ReferenceShaper::new(map, finger, valves, 1.4 * 287.0 * 297.0 / 3.98e-6, params, 2e-4)
     }
 
@@ -165,6 +188,22 @@ mod tests {
         assert!(peak.to_degrees() < 50.0 + 1e-3, "overshoot {}", peak.to_degrees() - 50.0);
         assert!((last.plan_angle.to_degrees() - 50.0).abs() < 1e-3);
         assert!(last.pressure_rate.abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_reference_ahead_is_where_the_reference_gets_to() {
+        // From 20° (above the map's dead zone, where the valves' rate limit changes abruptly) to 50°.
+        let mut s = shaper();
+        s.set_setpoint(20f64.to_radians(), 0.0);
+        s.restart_at(20f64.to_radians());
+        s.set_setpoint(50f64.to_radians(), 0.0);
+        let refs: Vec<Reference> = (0..4000).map(|_| s.step()).collect();
+        let ahead = 25; // 5 ms at 0.2 ms
+        let worst =
+            refs.windows(ahead + 1).map(|w| (w[0].pressure_ahead - w[ahead].pressure).abs()).fold(0.0, f64::max);
+        // The valves' rate limit changes with the pressure over 5 ms; nothing else is guessed.
+        assert!(worst < 100.0, "the look-ahead misses by up to {worst} Pa");
+        assert_eq!(refs.last().unwrap().pressure_ahead, refs.last().unwrap().pressure);
     }
 
     #[test]

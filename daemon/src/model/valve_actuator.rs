@@ -1,8 +1,8 @@
-//! A solenoid valve as the plant sees it: the command reaches the poppet after a response delay, and
-//! a pulse shorter than the minimum on-time does not open it at all (the minimum useful pulse).
-//! A short pulse is known to be short when its end was commanded before its start reaches the
-//! poppet, which holds whenever the minimum on-time is not longer than the delay (the default and
-//! the data-sheet case); a longer minimum on-time is modelled only as far as that look-ahead goes.
+//! A solenoid valve as the plant sees it. A pulse shorter than the minimum on-time (the coil's
+//! pick-up time) does not lift the poppet at all; a longer one opens the valve after the response
+//! delay, or at the end of the pick-up time if that is later, and the valve closes one response
+//! delay after the command to close. So with a minimum on-time up to the delay (the data-sheet
+//! case) a pulse of T ≥ T_min lets air through for T; with a longer one, for T − (T_min − delay).
 //! Allocation-free: commands in flight sit in a fixed ring.
 
 const IN_FLIGHT: usize = 64;
@@ -14,6 +14,7 @@ const TIME_TOLERANCE_S: f64 = 1e-9;
 pub struct ValveActuator {
     delay_s: f64,
     min_on_s: f64,
+    /// Commands in flight: when each was commanded, and whether it opens.
     in_flight: [(f64, bool); IN_FLIGHT],
     head: usize,
     len: usize,
@@ -44,20 +45,30 @@ impl ValveActuator {
             self.open = self.pop().1;
         }
         let tail = (self.head + self.len) % IN_FLIGHT;
-        self.in_flight[tail] = (now_s + self.delay_s, open);
+        self.in_flight[tail] = (now_s, open);
         self.len += 1;
+    }
+
+    /// When a command given at `commanded_s` reaches the poppet.
+    fn takes_effect(&self, commanded_s: f64, open: bool) -> f64 {
+        if open { commanded_s + self.delay_s.max(self.min_on_s) } else { commanded_s + self.delay_s }
     }
 
     /// Whether the valve is open at time `now_s` (times must not go backwards).
     pub fn is_open(&mut self, now_s: f64) -> bool {
-        while self.len > 0 && self.in_flight[self.head].0 <= now_s {
-            let (at, open) = self.pop();
-            if open
+        while self.len > 0 {
+            let (at, open) = self.in_flight[self.head];
+            if self.takes_effect(at, open) > now_s {
+                break;
+            }
+            self.pop();
+            // The command that ends this pulse, if it came before the coil picked up.
+            let ended_early = open
                 && self.len > 0
                 && !self.in_flight[self.head].1
-                && self.in_flight[self.head].0 < at + self.min_on_s - TIME_TOLERANCE_S
-            {
-                // Too short to move the poppet: the pulse and its end both vanish.
+                && self.in_flight[self.head].0 < at + self.min_on_s - TIME_TOLERANCE_S;
+            if ended_early {
+                // Too short to lift the poppet: the pulse and its end both vanish.
                 self.pop();
                 continue;
             }
@@ -108,6 +119,24 @@ mod tests {
         assert!(v.is_open(4.0e-3));
         assert!(v.is_open(4.9e-3));
         assert!(!v.is_open(5.0e-3));
+    }
+
+    #[test]
+    fn a_pick_up_time_longer_than_the_delay_opens_late_and_swallows_short_pulses() {
+        // Delay 0.5 ms, pick-up 2 ms: a 1.5 ms pulse never opens; a 3 ms one opens 2 ms after its
+        // command and closes 0.5 ms after its end.
+        let mut v = ValveActuator::new(0.5e-3, 2e-3);
+        v.command(0.0, true);
+        v.command(1.5e-3, false);
+        for i in 0..50 {
+            assert!(!v.is_open(i as f64 * 0.1e-3));
+        }
+        v.command(10e-3, true);
+        v.command(13e-3, false);
+        assert!(!v.is_open(11.9e-3));
+        assert!(v.is_open(12.0e-3));
+        assert!(v.is_open(13.4e-3));
+        assert!(!v.is_open(13.5e-3));
     }
 
     #[test]

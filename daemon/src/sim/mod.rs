@@ -4,5 +4,6 @@ pub mod batch;
 pub mod metrics;
 pub mod outputs;
 pub mod plant;
+pub mod robustness;
 pub mod runner;
 pub mod scenario;
