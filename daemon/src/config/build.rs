@@ -7,6 +7,7 @@ use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
 use crate::control::finger_controller::{FingerController, PressureLaw};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{ReferenceShaper, ShaperParams};
+use crate::control::valve_learning::{self, LearnedValves, LearningLimits};
 use crate::control::valve_realiser::{Pacing, ValveRealiser};
 use crate::model::angle_map::AngleMap;
 use crate::model::finger::FingerDynamics;
@@ -106,10 +107,21 @@ impl FingerConfig {
                     hold_band_pulses: g.hold_band_pulses,
                     close_periods: g.close_periods,
                     reverse_rest_s: g.reverse_rest_ms * 1e-3,
-                    min_on_s: m.valve_min_on_ms * 1e-3,
                     noise_band_sigmas: g.noise_band_sigmas,
+                    look_ahead_s: 0.5 * g.pulse_gap_ms * 1e-3,
                 };
-                PressureLaw::AsmcEso(Box::new(AsmcEso::new(gains, valves, b_hat, period_s, periods(m.valve_delay_ms))))
+                let prior = LearnedValves {
+                    delay_periods: periods(m.valve_delay_ms),
+                    gain: [1.0; 2],
+                    min_on_periods: periods(m.valve_min_on_ms) as u32,
+                    pick_up_periods: 0,
+                    noise_pa: 0.0,
+                };
+                let limits = g.learn_valves.then(|| LearningLimits {
+                    max_delay_periods: valve_learning::MAX_LAG,
+                    max_min_on_periods: periods(g.max_learned_min_on_ms) as u32,
+                });
+                PressureLaw::AsmcEso(Box::new(AsmcEso::new(gains, valves, b_hat, period_s, prior, limits)))
             }
             ControllerKind::Hysteresis => {
                 PressureLaw::Hysteresis(Hysteresis { band_pa: kpa_to_pa(g.hysteresis_band_kpa) })

@@ -173,6 +173,8 @@ pub struct ControllerConfig {
     pub max_openings_per_s: f64,
     pub opening_burst: f64,
     pub noise_band_sigmas: f64,
+    pub learn_valves: bool,
+    pub max_learned_min_on_ms: f64,
     pub hysteresis_band_kpa: f64,
 }
 
@@ -194,9 +196,11 @@ impl Default for ControllerConfig {
             shaper: ShaperKind::Zvd,
             shaper_frequency_ratio: 0.9,
             pulse_gap_ms: 10.0,
-            max_openings_per_s: 60.0,
-            opening_burst: 60.0,
+            max_openings_per_s: 70.0,
+            opening_burst: 40.0,
             noise_band_sigmas: 3.0,
+            learn_valves: true,
+            max_learned_min_on_ms: 5.0,
             hysteresis_band_kpa: 1.0,
         }
     }

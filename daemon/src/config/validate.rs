@@ -137,6 +137,7 @@ impl FingerConfig {
         within(format!("{at}.controller.max_openings_per_s"), g.max_openings_per_s, 1.0, 10_000.0)?;
         within(format!("{at}.controller.opening_burst"), g.opening_burst, 1.0, 1000.0)?;
         within(format!("{at}.controller.noise_band_sigmas"), g.noise_band_sigmas, 0.0, 20.0)?;
+        within(format!("{at}.controller.max_learned_min_on_ms"), g.max_learned_min_on_ms, m.valve_min_on_ms, 100.0)?;
         positive(format!("{at}.controller.hysteresis_band_kpa"), g.hysteresis_band_kpa)?;
         Ok(())
     }

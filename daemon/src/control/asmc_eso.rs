@@ -10,6 +10,7 @@
 use crate::control::eso::Eso;
 use crate::control::reference::Reference;
 use crate::control::valve_command::ValveCommand;
+use crate::control::valve_learning::{LearnedValves, LearningLimits, ValveLearning, delivers, pick_up_lag};
 use crate::control::valve_realiser::{HoldBand, ValveRealiser};
 use crate::model::valve_flow::ValvePair;
 
@@ -38,14 +39,12 @@ pub struct AsmcEsoGains {
     pub reverse_rest_s: f64,
     /// An open valve closes when the error left is worth less than this many periods of its flow.
     pub close_periods: f64,
-    /// Minimum on-time of the valves, s.
-    pub min_on_s: f64,
     /// The hold band is at least this many standard deviations of the pressure estimate's noise.
     pub noise_band_sigmas: f64,
+    /// How far ahead a pulse aims, s: half the time between pulses while following motion or
+    /// making up a leak.
+    pub look_ahead_s: f64,
 }
-
-/// Time constant of the measurement-noise estimate, s.
-const NOISE_TIME_CONSTANT_S: f64 = 0.2;
 
 /// Diagnostics of one step.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -66,51 +65,95 @@ pub struct AsmcEso {
     eso: Eso,
     valves: ValvePair,
     period_s: f64,
-    delay_periods: usize,
-    /// The last `delay_periods + 1` commands, oldest at `history_head`.
-    history: [ValveCommand; MAX_DELAY_PERIODS + 1],
-    history_head: usize,
+    /// What the controller believes of its valves: the model's values, or what it has learned.
+    valves_known: LearnedValves,
+    learning: Option<ValveLearning>,
+    /// The last MAX_DELAY_PERIODS + 1 commands, each with for how many periods (itself included)
+    /// it had then been issued; `history[newest]` is the latest.
+    history: [(ValveCommand, u32); MAX_DELAY_PERIODS + 1],
+    newest: usize,
     last_measurement: Option<f64>,
     e_hat: f64,
     sliding: f64,
-    /// Variance of the observer's innovation while the valves rest, Pa².
-    innovation_variance: f64,
 }
 
 impl AsmcEso {
     /// `valves` is the controller's model of the valve pair (nominal C, b, supply); `b_hat` is
-    /// k·R·T/V0; `delay_periods` the valve response delay in control periods (≤ MAX_DELAY_PERIODS).
-    pub fn new(gains: AsmcEsoGains, valves: ValvePair, b_hat: f64, period_s: f64, delay_periods: usize) -> Self {
+    /// k·R·T/V0; `prior` what the model says of the valves' delay and minimum pulse (in control
+    /// periods) and of the sensor's noise; `learning` the bounds of online learning, or None to
+    /// keep the model.
+    pub fn new(
+        gains: AsmcEsoGains,
+        valves: ValvePair,
+        b_hat: f64,
+        period_s: f64,
+        prior: LearnedValves,
+        learning: Option<LearningLimits>,
+    ) -> Self {
+        let prior = LearnedValves { delay_periods: prior.delay_periods.min(MAX_DELAY_PERIODS), ..prior };
         Self {
             gains,
             eso: Eso::new(gains.observer_bandwidth, gains.beta1, gains.beta2, b_hat),
             valves,
             period_s,
-            delay_periods: delay_periods.min(MAX_DELAY_PERIODS),
-            history: [ValveCommand::Hold; MAX_DELAY_PERIODS + 1],
-            history_head: 0,
+            valves_known: prior,
+            learning: learning.map(|limits| ValveLearning::new(prior, limits)),
+            history: [(ValveCommand::Hold, 0); MAX_DELAY_PERIODS + 1],
+            newest: 0,
             last_measurement: None,
             e_hat: 0.0,
             sliding: 0.0,
-            innovation_variance: 0.0,
         }
     }
 
     /// Forgets the past (after a fault or at start): the next measurement restarts the observer.
+    /// What was learned of the valves is kept.
     pub fn reset(&mut self) {
         self.last_measurement = None;
-        self.history = [ValveCommand::Hold; MAX_DELAY_PERIODS + 1];
+        self.history = [(ValveCommand::Hold, 0); MAX_DELAY_PERIODS + 1];
         self.e_hat = 0.0;
+        if let Some(learning) = self.learning.as_mut() {
+            learning.restart();
+        }
     }
 
     pub fn state(&self) -> AsmcEsoState {
         AsmcEsoState { z1: self.eso.z1, z2: self.eso.z2, e_hat: self.e_hat, sliding: self.sliding }
     }
 
+    /// What the controller believes of its valves now.
+    pub fn valves_known(&self) -> LearnedValves {
+        self.valves_known
+    }
+
     /// The standard deviation of the pressure estimate z1 due to sensor noise, Pa: the observer
     /// passes about 1.25·ω0·h of the measurement's variance (two poles at −ω0).
     pub fn estimate_noise_pa(&self) -> f64 {
-        (1.25 * self.gains.observer_bandwidth * self.period_s * self.innovation_variance).sqrt()
+        (1.25 * self.gains.observer_bandwidth * self.period_s).sqrt() * self.valves_known.noise_pa
+    }
+
+    /// What the command issued `age` periods ago does once its delay has passed: an opening
+    /// commanded for less than the valve's pick-up time beyond its delay has not reached the
+    /// chamber yet.
+    fn delivered(&self, age: usize) -> ValveCommand {
+        let (command, run) = self.history[(self.newest + MAX_DELAY_PERIODS + 1 - age) % (MAX_DELAY_PERIODS + 1)];
+        let known = self.valves_known;
+        if command == ValveCommand::Hold || delivers(run, known.delay_periods, known.pick_up_periods) {
+            command
+        } else {
+            ValveCommand::Hold
+        }
+    }
+
+    /// Mass flow into the chamber that a command delivers at a gauge pressure, as the controller
+    /// believes: the model's times the learned gain of the valve.
+    fn flow(&self, command: ValveCommand, pressure_pa: f64) -> f64 {
+        let gain = match command {
+            ValveCommand::Fill => self.valves_known.gain[0],
+            ValveCommand::Vent => self.valves_known.gain[1],
+            ValveCommand::Hold => 0.0,
+        };
+        gain * self.valves.flow(command, pressure_pa)
     }
 
     /// One control period: a measured gauge pressure and the shaped reference. Returns the command
@@ -118,24 +161,20 @@ impl AsmcEso {
     pub fn step(&mut self, measured_pa: f64, reference: &Reference, realiser: &mut ValveRealiser) -> ValveCommand {
         let (reference_pa, reference_rate) = (reference.pressure, reference.pressure_rate);
         let h = self.period_s;
+        let delay = self.valves_known.delay_periods;
         match self.last_measurement {
             None => self.eso.reset(measured_pa),
             Some(previous) => {
-                let delivered = self.history[self.history_head];
-                let flow = self.valves.flow(delivered, self.eso.z1.max(0.0));
-                let resting = self.history.iter().all(|&c| c == ValveCommand::Hold);
-                if resting {
-                    let innovation = previous - self.eso.z1;
-                    let weight = h / NOISE_TIME_CONSTANT_S;
-                    self.innovation_variance += weight * (innovation * innovation - self.innovation_variance);
-                }
+                // The command that reaches the chamber now was issued `delay` periods before the last.
+                let delivered = self.delivered(delay);
+                let flow = self.flow(delivered, self.eso.z1.max(0.0));
                 self.eso.step(previous, flow, h);
             }
         }
         self.last_measurement = Some(measured_pa);
 
         let predicted = self.predict_ahead();
-        let lead_s = self.delay_periods as f64 * h;
+        let lead_s = delay as f64 * h;
         let s = predicted - (reference_pa + reference_rate * lead_s);
         let g = &self.gains;
         self.e_hat = (self.e_hat + h * (g.adaptation_gain * s.abs() - g.adaptation_leakage * self.e_hat))
@@ -143,10 +182,16 @@ impl AsmcEso {
         self.sliding = s;
         let rate_wanted = -self.eso.z2 + reference_rate - g.sliding_gain * s - self.e_hat * sign(s);
         let b_hat = self.eso.b_hat();
-        let fill_rate = b_hat * self.valves.flow(ValveCommand::Fill, predicted).max(0.0);
-        let vent_rate = -b_hat * self.valves.flow(ValveCommand::Vent, predicted).min(0.0);
-        let pulse_pa = fill_rate.max(vent_rate) * g.min_on_s;
-        let lead = reference.pressure_ahead - reference_pa;
+        let fill_rate = b_hat * self.flow(ValveCommand::Fill, predicted).max(0.0);
+        let vent_rate = -b_hat * self.flow(ValveCommand::Vent, predicted).min(0.0);
+        let min_on_periods = self.valves_known.min_on_periods;
+        realiser.set_min_on_periods(min_on_periods);
+        // The smallest pulse lets air through for its length less the pick-up lag.
+        let open_periods = min_on_periods.saturating_sub(pick_up_lag(delay, self.valves_known.pick_up_periods));
+        let pulse_pa = fill_rate.max(vent_rate) * f64::from(open_periods.max(1)) * h;
+        // Where the reference will be, relative to where the chamber drifts by itself (a leak makes
+        // a still reference a rising one).
+        let lead = reference.pressure_ahead - reference_pa - self.eso.z2 * g.look_ahead_s;
         let band = HoldBand {
             open_pa: (g.hold_band_pulses * pulse_pa).max(g.noise_band_sigmas * self.estimate_noise_pa()),
             reverse_pa: 0.5 * pulse_pa,
@@ -156,7 +201,19 @@ impl AsmcEso {
             lead_vent_pa: (-lead).max(0.0),
         };
         let command = realiser.realise(rate_wanted, g.sliding_gain, fill_rate, vent_rate, band, h);
-        self.push_history(command);
+        let (last, run) = self.history[self.newest];
+        self.newest = (self.newest + 1) % (MAX_DELAY_PERIODS + 1);
+        self.history[self.newest] = (command, if command == last { run.saturating_add(1) } else { 1 });
+        if let Some(learning) = self.learning.as_mut() {
+            // The model's increments per period, before any learned gain: the learning measures it.
+            let p = self.eso.z1.max(0.0);
+            let increments = [
+                h * b_hat * self.valves.flow(ValveCommand::Fill, p),
+                h * b_hat * self.valves.flow(ValveCommand::Vent, p),
+            ];
+            learning.observe(measured_pa, command, increments, h * self.eso.z2.min(0.0));
+            self.valves_known = learning.learned();
+        }
         command
     }
 
@@ -165,20 +222,10 @@ impl AsmcEso {
     fn predict_ahead(&self) -> f64 {
         let h = self.period_s;
         let mut p = self.eso.z1;
-        for i in 1..=self.delay_periods {
-            let command = self.history[(self.history_head + i) % (MAX_DELAY_PERIODS + 1)];
-            p += h * (self.eso.z2 + self.eso.b_hat() * self.valves.flow(command, p.max(0.0)));
+        for age in (0..self.valves_known.delay_periods).rev() {
+            p += h * (self.eso.z2 + self.eso.b_hat() * self.flow(self.delivered(age), p.max(0.0)));
         }
         p
-    }
-
-    fn push_history(&mut self, command: ValveCommand) {
-        // The ring holds delay_periods + 1 entries in slots head..head+delay (mod capacity); the new
-        // command replaces the oldest, which becomes the newest.
-        let len = self.delay_periods + 1;
-        let newest = (self.history_head + len) % (MAX_DELAY_PERIODS + 1);
-        self.history[newest] = command;
-        self.history_head = (self.history_head + 1) % (MAX_DELAY_PERIODS + 1);
     }
 }
 

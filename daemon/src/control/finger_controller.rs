@@ -6,6 +6,7 @@ use crate::control::asmc_eso::{AsmcEso, AsmcEsoState};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{Reference, ReferenceShaper};
 use crate::control::valve_command::ValveCommand;
+use crate::control::valve_learning::LearnedValves;
 use crate::control::valve_realiser::ValveRealiser;
 use crate::model::angle_map::AngleMap;
 
@@ -84,6 +85,15 @@ impl FingerController {
         &self.realiser
     }
 
+    /// What the pressure law believes of its valves (learned online, or the model's), if it models
+    /// them at all.
+    pub fn valves_known(&self) -> Option<LearnedValves> {
+        match &self.law {
+            PressureLaw::AsmcEso(law) => Some(law.valves_known()),
+            PressureLaw::Hysteresis(_) => None,
+        }
+    }
+
     /// One period vented on request (no setpoint, a lapsed lease, a latched fault): K2 opens at once.
     pub fn vent(&mut self, measured_pa: f64) -> ControlOutput {
         self.replan = true;
@@ -119,6 +129,9 @@ impl FingerController {
             if let PressureLaw::AsmcEso(law) = &mut self.law {
                 law.reset();
             }
+        }
+        if let PressureLaw::AsmcEso(law) = &self.law {
+            self.shaper.set_flow_gains(law.valves_known().gain);
         }
         let reference = self.shaper.step();
         let (command, law, estimate_pa) = match &mut self.law {

@@ -68,6 +68,8 @@ pub struct ReferenceShaper {
     shaper: InputShaper,
     plan: FingerState,
     pressure: f64,
+    /// True flow over the model's, K1 and K2, as far as the controller has learned it.
+    flow_gains: [f64; 2],
 }
 
 impl ReferenceShaper {
@@ -94,7 +96,14 @@ impl ReferenceShaper {
             shaper: InputShaper::new(params.shaper, finger, params.shaper_frequency_ratio, period_s),
             plan: FingerState::default(),
             pressure: 0.0,
+            flow_gains: [1.0; 2],
         }
+    }
+
+    /// What the controller has learned of its valves' flow (true over model, K1 and K2): steps are
+    /// planned at what the valves really give.
+    pub fn set_flow_gains(&mut self, gains: [f64; 2]) {
+        self.flow_gains = gains;
     }
 
     /// The angle setpoint (rad) from now on, as its source computed it at `stamp_s` (any clock that
@@ -145,10 +154,11 @@ impl ReferenceShaper {
     fn trackable_rates(&self) -> (f64, f64) {
         let p = self.pressure;
         let gain = self.params.flow_margin * self.b_hat * self.map.slope(p);
-        let fill = self.valves.flow(ValveCommand::Fill, p).max(0.0);
+        let [fill_gain, vent_gain] = self.flow_gains;
+        let fill = fill_gain * self.valves.flow(ValveCommand::Fill, p).max(0.0);
         // Venting slows to nothing at atmosphere: keep a floor so that every plan ends.
-        let floor = 0.05 * self.valves.flow(ValveCommand::Fill, 0.0);
-        let vent = (-self.valves.flow(ValveCommand::Vent, p)).max(floor);
+        let floor = 0.05 * fill_gain * self.valves.flow(ValveCommand::Fill, 0.0);
+        let vent = (-vent_gain * self.valves.flow(ValveCommand::Vent, p)).max(floor);
         (gain * fill.max(floor), gain * vent)
     }
 }

@@ -7,10 +7,15 @@
 //! the next update (a first-order hold ahead), with the acceleration spread over the interval, so a
 //! streamed sine is tracked without a staircase and without lag. Anything else is a *jump*, summed
 //! for the rate limiter and the input shaper. If updates stop, what the extrapolation ran ahead of
-//! the setpoint is handed back as a (small) jump.
+//! the setpoint is handed back as a (small) jump. Motion stays motion up to `KEEP_MOVING` times
+//! what the valves can follow (their planned rate keeps a margin): a motion at the edge of what the
+//! valves give does not flicker between the two, and an acceleration is only ever taken between two
+//! updates that were both motion.
 
 /// Updates further apart than this many periods are never motion.
 const MAX_INTERVAL_PERIODS: u32 = 100;
+/// Motion already followed stays motion up to this multiple of the rates the valves can follow.
+const KEEP_MOVING: f64 = 1.25;
 
 /// One period's split of the setpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -34,6 +39,8 @@ pub struct SetpointStream {
     rate: f64,
     accel: f64,
     jumps: f64,
+    /// Whether the last update was motion.
+    moving: bool,
 }
 
 impl SetpointStream {
@@ -54,15 +61,17 @@ impl SetpointStream {
             let max_dt = f64::from(MAX_INTERVAL_PERIODS) * period_s;
             let dt = if stamp_dt > 0.0 && stamp_dt <= max_dt { stamp_dt } else { arrival_dt };
             let rate = change / dt;
-            let motion = dt <= max_dt && rate <= rate_up && rate >= -rate_down;
+            let tolerance = if self.moving { KEEP_MOVING } else { 1.0 };
+            let motion = dt <= max_dt && rate <= tolerance * rate_up && rate >= -tolerance * rate_down;
             if motion {
-                self.accel = (rate - self.rate) / dt;
+                self.accel = if self.moving { (rate - self.rate) / dt } else { 0.0 };
                 self.rate = rate;
                 self.anchor = setpoint - self.jumps;
             } else {
                 self.freeze(period_s);
                 self.jumps = setpoint - self.anchor;
             }
+            self.moving = motion;
             self.interval = ((dt / period_s).round() as u32).clamp(1, MAX_INTERVAL_PERIODS);
             self.last = setpoint;
             self.last_stamp_s = stamp_s;
@@ -90,6 +99,7 @@ impl SetpointStream {
         self.anchor = self.followed(period_s);
         self.rate = 0.0;
         self.accel = 0.0;
+        self.moving = false;
     }
 }
 
@@ -148,6 +158,24 @@ mod tests {
                 assert!((s.rate - rate).abs() < 1e-9, "update {i}: rate {}", s.rate);
             }
         }
+    }
+
+    #[test]
+    fn motion_at_the_edge_of_what_the_valves_follow_does_not_flicker() {
+        let mut s = SetpointStream::default();
+        // A ramp at the limit, whose limit wobbles by a few percent from period to period.
+        let rate = 1.0;
+        let mut modes = Vec::new();
+        for k in 1..=2000u32 {
+            let t = f64::from(k) * H;
+            let limit = if k % 2 == 0 { 0.97 } else { 1.03 };
+            let split = s.step(rate * t, t, H, limit, limit);
+            if k > 10 {
+                modes.push(split.rate != 0.0);
+                assert!(split.accel.abs() < 1e-6, "period {k}: accel {}", split.accel);
+            }
+        }
+        assert!(modes.iter().all(|&m| m), "once followed, the ramp stays followed");
     }
 
     #[test]

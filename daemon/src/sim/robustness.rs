@@ -215,7 +215,8 @@ pub fn check(result: &PlantResult) -> Vec<String> {
     let sine_limit = if result.plant.dynamics_off() { target::SINE_RMS_DYNAMICS_OFF_DEG } else { target::SINE_RMS_DEG };
     let mut misses = Vec::new();
     let mut at_most = |what: &str, value: f64, limit: f64| {
-        if !(value <= limit) {
+        // A NaN misses too.
+        if value.is_nan() || value > limit {
             misses.push(format!("{what} {value:.4} > {limit}"));
         }
     };

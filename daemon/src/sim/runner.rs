@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use crate::config::{Config, ControllerKind, FingerConfig};
 use crate::control::finger_controller::{FingerController, Override};
+use crate::control::valve_learning::LearnedValves;
 use crate::hw::{PressureInputs, ValveBank};
 use crate::model::leak::Leaks;
 use crate::sim::plant::{FingerPlant, SimHand};
@@ -56,6 +57,8 @@ pub struct RunSummary {
     pub periods: u64,
     pub openings_k1: u64,
     pub openings_k2: u64,
+    /// What the controller believed of its valves at the end (None for the hysteresis law).
+    pub valves_known: Option<LearnedValves>,
 }
 
 /// Runs `scenario` and hands every period's row to `sink`.
@@ -111,7 +114,12 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
         hand.advance(period);
     }
     let realiser = controller.realiser();
-    RunSummary { periods, openings_k1: realiser.openings_k1(), openings_k2: realiser.openings_k2() }
+    RunSummary {
+        periods,
+        openings_k1: realiser.openings_k1(),
+        openings_k2: realiser.openings_k2(),
+        valves_known: controller.valves_known(),
+    }
 }
 
 /// Runs `scenario` and keeps every row.
