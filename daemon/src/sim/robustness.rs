@@ -85,6 +85,17 @@ impl Variation {
     }
 }
 
+/// The sweep that the test runs and the README reports.
+pub struct Sweep {
+    pub corners: usize,
+    pub inside: usize,
+    pub seeds: usize,
+    /// Seed of the random corners and points.
+    pub seed: u64,
+}
+
+pub const SWEEP: Sweep = Sweep { corners: 16, inside: 24, seeds: 3, seed: 7 };
+
 /// The plants of the sweep: the nominal one, each range's two ends alone, `corners` random
 /// corners (every range at one of its ends) and `inside` random points inside every range.
 pub fn plants(corners: usize, inside: usize, seed: u64) -> Vec<Variation> {
@@ -230,4 +241,61 @@ pub fn check(result: &PlantResult) -> Vec<String> {
     at_most("sine RMS vs baseline", o.sine_rms_error_deg, b.sine_rms_error_deg);
     at_most("leak error vs baseline", o.leak_error_deg, b.leak_error_deg);
     misses
+}
+
+/// Bounds that every plant of the sweep stays within: not the targets, but what the README
+/// reports as the worst the sweep has shown, with a margin. A plant beyond them is a regression.
+pub mod envelope {
+    pub const STEADY_ERROR_DEG: f64 = 0.5;
+    pub const OVERSHOOT_DEG: f64 = 2.2;
+    pub const SINE_RMS_DEG: f64 = 0.8;
+    pub const LEAK_ERROR_DEG: f64 = 0.8;
+}
+
+/// The worst figures of a group of plants, and how many of them miss some target.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Worst {
+    pub plants: usize,
+    pub missing: usize,
+    pub steady_error_deg: f64,
+    pub overshoot_deg: f64,
+    pub sine_rms_error_deg: f64,
+    pub leak_error_deg: f64,
+    pub openings_per_s: f64,
+}
+
+/// The worst of `results` (every figure its own worst).
+pub fn worst<'a>(results: impl IntoIterator<Item = &'a PlantResult>) -> Worst {
+    let mut w = Worst {
+        plants: 0,
+        missing: 0,
+        steady_error_deg: 0.0,
+        overshoot_deg: 0.0,
+        sine_rms_error_deg: 0.0,
+        leak_error_deg: 0.0,
+        openings_per_s: 0.0,
+    };
+    for r in results {
+        let o = &r.ours;
+        w.plants += 1;
+        w.missing += usize::from(!check(r).is_empty());
+        w.steady_error_deg = w.steady_error_deg.max(o.steady_error_deg);
+        w.overshoot_deg = w.overshoot_deg.max(o.overshoot_deg);
+        w.sine_rms_error_deg = w.sine_rms_error_deg.max(o.sine_rms_error_deg);
+        w.leak_error_deg = w.leak_error_deg.max(o.leak_error_deg);
+        w.openings_per_s = w.openings_per_s.max(o.step_openings_per_s).max(o.sine_openings_per_s);
+    }
+    w
+}
+
+/// The plants of `results` that differ from the nominal one in range `index` alone.
+pub fn alone(results: &[PlantResult], index: usize) -> impl Iterator<Item = &PlantResult> {
+    results.iter().filter(move |r| {
+        r.plant.values.iter().zip(RANGES).enumerate().all(|(i, (&v, range))| (i == index) != (v == range.nominal))
+    })
+}
+
+/// The plants of `results` that combine departures (the random corners and inside points).
+pub fn combined(results: &[PlantResult]) -> impl Iterator<Item = &PlantResult> {
+    results.iter().filter(|r| r.plant.values.iter().zip(RANGES).filter(|(v, range)| **v != range.nominal).count() > 1)
 }
