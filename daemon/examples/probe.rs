@@ -14,12 +14,27 @@ fn main() {
             "k" => f.controller.sliding_gain_per_s = v,
             "w0" => f.controller.observer_bandwidth_rad_s = v,
             "gap" => f.controller.pulse_gap_ms = v,
+            "learn" => f.controller.learn_valves = v != 0.0,
+            "exact" => {
+                let _ = v;
+            }
+            "margin" => f.controller.flow_margin = v,
+            "ratio" => f.controller.shaper_frequency_ratio = v,
             _ => panic!("{k}"),
         }
     }
     let plants = robustness::plants(16, 24, 7);
     let plant = plants.iter().find(|p| p.name == plant_name).expect("plant");
-    let c = plant.apply(&config);
+    let mut c = plant.apply(&config);
+    if args.iter().any(|a| a == "exact=1") {
+        let p = c.plant.clone();
+        let m = &mut c.fingers[0].model;
+        m.valve_conductance = p.valve_conductance;
+        m.valve_critical_ratio = p.valve_critical_ratio;
+        m.valve_delay_ms = p.valve_delay_ms;
+        m.valve_min_on_ms = p.valve_min_on_ms;
+        m.volume_ml = p.dead_volume_ml + 1.979;
+    }
     for name in ["step", "sine", "leak"] {
         let mut scenario = Scenario::built_in(name).unwrap();
         if name == "leak" {

@@ -5,9 +5,11 @@
 //! - [`hw`]: the traits that the hardware drivers and the simulated plant implement.
 //! - [`rt`]: the real-time loop's clock, schedule and hand loop.
 //! - [`sim`]: the plant-in-the-loop backend, scenarios, the offline simulator and its metrics.
-//! - [`config`]: the configuration file; [`calibrate`]: fitting a finger's angle map.
+//! - [`config`]: the configuration file; [`calibrate`]: fitting a finger's angle map;
+//!   [`commission`]: identifying a finger's valves and chamber on its backend.
 
 pub mod calibrate;
+pub mod commission;
 pub mod config;
 pub mod control;
 pub mod daemon;

@@ -1,6 +1,6 @@
 //! `fingerd`: the softfinger daemon's command line: `run` (the daemon; plain `fingerd` runs the built-in
-//! `config/sim.toml`), `simulate` (the offline simulator), `calibrate` (fit a finger's angle map) and
-//! `check-config`.
+//! `config/sim.toml`), `simulate` (the offline simulator), `commission` (identify a finger's valves
+//! and chamber), `calibrate` (fit a finger's angle map) and `check-config`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -53,6 +53,23 @@ enum Command {
         #[arg(long)]
         finger: Option<String>,
     },
+    /// Identify a finger's valves and chamber on the configuration's backend (the simulated plant,
+    /// or the real valves and sensor with the daemon stopped) and write a copy of the configuration
+    /// with that finger's model set to what was found; prints one JSON line last.
+    Commission {
+        /// Configuration file [default: the built-in config/sim.toml].
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Finger to commission [default: the first].
+        #[arg(long)]
+        finger: Option<String>,
+        /// Seed of the simulated sensor's noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where to write the commissioned configuration (TOML).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Fit θ = μ1·p² + μ2·p to a table with header `pressure_mpa,angle_deg`.
     Calibrate {
         /// The calibration table (CSV).
@@ -77,6 +94,9 @@ fn main() -> ExitCode {
         Command::Run { config, instance } => run(config.as_deref(), instance),
         Command::Simulate { scenario, config, controller, supply_kpa, seed, out, finger } => {
             simulate(&scenario, config.as_deref(), controller, supply_kpa, seed, &out, finger.as_deref())
+        }
+        Command::Commission { config, finger, seed, out } => {
+            commission(config.as_deref(), finger.as_deref(), seed, &out)
         }
         Command::Calibrate { table } => calibrate_table(&table),
         Command::CheckConfig { file } => check_config(&file),
@@ -155,6 +175,88 @@ fn simulate(
     }
     println!("{json}");
     Ok(())
+}
+
+fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, out: &Path) -> Result<(), Failure> {
+    use softfinger::commission;
+    let (text, source_name) = match config_path {
+        Some(path) => (
+            std::fs::read_to_string(path)
+                .map_err(|e| Failure::Input(format!("{}: cannot read: {e}", path.display())))?,
+            path.display().to_string(),
+        ),
+        None => (SIM_CONFIG.to_owned(), "config/sim.toml (built in)".to_owned()),
+    };
+    let config = Config::parse(&text, &source_name).map_err(|e| Failure::Input(e.to_string()))?;
+    let finger = config.finger(finger_name).map_err(Failure::Input)?;
+    if let Some(path) = config_path
+        && same_file(path, out)
+    {
+        return Err(Failure::Input(format!(
+            "--out {} is the configuration itself: give another path (the original is kept as it is)",
+            out.display()
+        )));
+    }
+    let found = match config.hardware.backend {
+        softfinger::config::BackendKind::Sim => commission::commission_simulated(&config, finger, seed),
+        softfinger::config::BackendKind::Hardware => commission_hardware(&config, finger),
+    }
+    .map_err(|e| Failure::Runtime(format!("commissioning {:?}: {e}", finger.name)))?;
+    let edited = commission::config_edit::with_model(&text, &source_name, &finger.name, &found)
+        .map_err(|e| Failure::Input(e.to_string()))?;
+    std::fs::write(out, edited).map_err(|e| Failure::Runtime(format!("{}: {e}", out.display())))?;
+    println!(
+        "finger {:?}: K1 C = {:.3e} m³/(s·Pa), b = {:.3}; K2 C = {:.3e}, b = {:.3}; delay {:.2} ms (opening {:.2} ms); \
+         minimum pulse {:.2} ms; leak {:.2} % of K2; noise {:.2} kPa; {:.1} s",
+        finger.name,
+        found.valve_conductance,
+        found.valve_critical_ratio,
+        found.vent_valve_conductance,
+        found.vent_valve_critical_ratio,
+        found.valve_delay_ms,
+        found.valve_opening_delay_ms,
+        found.valve_min_on_ms,
+        100.0 * found.leak_ratio,
+        found.noise_kpa,
+        found.duration_s
+    );
+    println!(
+        "pressure tells the conductances only over the volume: they assume volume_ml = {} of [finger.model]; wrote {}",
+        found.volume_ml,
+        out.display()
+    );
+    let mut json = serde_json::to_value(found).map_err(|e| Failure::Runtime(e.to_string()))?;
+    if let Some(object) = json.as_object_mut() {
+        object.insert("finger".into(), finger.name.clone().into());
+        object.insert("out".into(), out.display().to_string().into());
+    }
+    println!("{json}");
+    Ok(())
+}
+
+/// Whether two paths name the same file (when both exist).
+fn same_file(a: &Path, b: &Path) -> bool {
+    matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b)
+}
+
+/// Commissions a finger on the real valves and sensor, one period of the loop's rate at a time.
+fn commission_hardware(
+    config: &Config,
+    finger: &softfinger::config::FingerConfig,
+) -> Result<softfinger::commission::Identified, softfinger::commission::CommissionError> {
+    use softfinger::commission::{self, CommissionError};
+    let mut hand = softfinger::hw::hardware_hand::HardwareHand::open(config).map_err(CommissionError::Hardware)?;
+    let index = config.fingers.iter().position(|f| f.name == finger.name).unwrap_or(0);
+    let supply = config.supply.pressure_kpa;
+    let period = config.period_s();
+    let (steps, ceiling) = commission::steps(finger, supply, period);
+    let tick = std::time::Duration::from_secs_f64(period);
+    let mut next = std::time::Instant::now() + tick;
+    let record = commission::run(&mut hand, config.fingers.len(), index, steps, ceiling, period, |_| {
+        std::thread::sleep(next.saturating_duration_since(std::time::Instant::now()));
+        next += tick;
+    })?;
+    commission::identify(&record, finger, supply)
 }
 
 fn load_config(path: Option<&Path>) -> Result<Config, Failure> {

@@ -74,13 +74,12 @@ impl FingerConfig {
     pub fn controller(&self, period_s: f64, law: ControllerKind, supply_kpa: f64) -> FingerController {
         let m = &self.model;
         let g = &self.controller;
-        let valve = IsoValve { conductance: m.valve_conductance, critical_ratio: m.valve_critical_ratio };
-        let valves = ValvePair {
-            inlet: valve,
-            outlet: valve,
-            supply_pa: kpa_to_pa(supply_kpa),
-            temperature_k: m.gas_temperature_k,
+        let inlet = IsoValve { conductance: m.valve_conductance, critical_ratio: m.valve_critical_ratio };
+        let outlet = IsoValve {
+            conductance: m.vent_valve_conductance.unwrap_or(m.valve_conductance),
+            critical_ratio: m.vent_valve_critical_ratio.unwrap_or(m.valve_critical_ratio),
         };
+        let valves = ValvePair { inlet, outlet, supply_pa: kpa_to_pa(supply_kpa), temperature_k: m.gas_temperature_k };
         let b_hat = m.polytropic_k * AIR_GAS_CONSTANT * m.gas_temperature_k / ml_to_m3(m.volume_ml);
         let finger =
             FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * m.natural_hz, damping: m.damping };
@@ -110,11 +109,14 @@ impl FingerConfig {
                     noise_band_sigmas: g.noise_band_sigmas,
                     look_ahead_s: 0.5 * g.pulse_gap_ms * 1e-3,
                 };
+                let (delay_periods, min_on_periods) = (periods(m.valve_delay_ms), periods(m.valve_min_on_ms) as u32);
                 let prior = LearnedValves {
-                    delay_periods: periods(m.valve_delay_ms),
+                    delay_periods,
                     gain: [1.0; 2],
-                    min_on_periods: periods(m.valve_min_on_ms) as u32,
-                    pick_up_periods: 0,
+                    min_on_periods,
+                    // A minimum pulse longer than the delay is the coil's pick-up time (it also
+                    // delays the opening); one within the delay says nothing of it.
+                    pick_up_periods: if min_on_periods as usize > delay_periods { min_on_periods } else { 0 },
                     noise_pa: 0.0,
                 };
                 let limits = g.learn_valves.then(|| LearningLimits {

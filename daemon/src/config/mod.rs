@@ -127,6 +127,9 @@ impl Default for LimitsConfig {
 pub struct ModelConfig {
     pub valve_conductance: f64,
     pub valve_critical_ratio: f64,
+    /// K2's own conductance and critical ratio, where they differ from K1's.
+    pub vent_valve_conductance: Option<f64>,
+    pub vent_valve_critical_ratio: Option<f64>,
     pub valve_delay_ms: f64,
     pub valve_min_on_ms: f64,
     pub volume_ml: f64,
@@ -141,6 +144,8 @@ impl Default for ModelConfig {
         Self {
             valve_conductance: 1e-10,
             valve_critical_ratio: 0.3,
+            vent_valve_conductance: None,
+            vent_valve_critical_ratio: None,
             valve_delay_ms: 1.0,
             valve_min_on_ms: 1.0,
             volume_ml: 3.98,

@@ -104,8 +104,14 @@ impl FingerConfig {
             ));
         }
         let m = &self.model;
-        positive(format!("{at}.model.valve_conductance"), m.valve_conductance)?;
+        within(format!("{at}.model.valve_conductance"), m.valve_conductance, 1e-13, 1e-7)?;
         within(format!("{at}.model.valve_critical_ratio"), m.valve_critical_ratio, 0.0, 0.99)?;
+        if let Some(c) = m.vent_valve_conductance {
+            within(format!("{at}.model.vent_valve_conductance"), c, 1e-13, 1e-7)?;
+        }
+        if let Some(b) = m.vent_valve_critical_ratio {
+            within(format!("{at}.model.vent_valve_critical_ratio"), b, 0.0, 0.99)?;
+        }
         let period_ms = 1e3 / config.control_loop.rate_hz;
         within(format!("{at}.model.valve_delay_ms"), m.valve_delay_ms, 0.0, MAX_DELAY_PERIODS as f64 * period_ms)?;
         within(format!("{at}.model.valve_min_on_ms"), m.valve_min_on_ms, 0.0, 1000.0)?;
