@@ -276,14 +276,17 @@ impl Events {
 pub struct Stream<'a> {
     hand: &'a mut Hand,
     finger: String,
+    /// `setpoint_kind::ANGLE` or `setpoint_kind::PRESSURE`.
+    kind: u8,
     priority: u8,
     lease_ms: u32,
     last_sent: Instant,
-    angle_deg: f64,
+    /// The latest angle (deg) or pressure (kPa) sent.
+    value: f64,
 }
 
 impl<'a> Stream<'a> {
-    /// Starts streaming: the first setpoint's verdict is awaited, so a refusal is seen at once.
+    /// Starts streaming angles: the first setpoint's verdict is awaited, so a refusal is seen at once.
     pub fn start(
         hand: &'a mut Hand,
         finger: &str,
@@ -291,17 +294,30 @@ impl<'a> Stream<'a> {
         priority: u8,
         lease_ms: u32,
     ) -> Result<Self, ClientError> {
-        hand.command(finger, setpoint_kind::ANGLE, angle_deg, priority, lease_ms)?;
-        Ok(Self { hand, finger: finger.to_owned(), priority, lease_ms, last_sent: Instant::now(), angle_deg })
+        Self::start_kind(hand, finger, setpoint_kind::ANGLE, angle_deg, priority, lease_ms)
     }
 
-    /// Sends a new angle (and renews the lease); a refusal of an earlier one surfaces here.
-    pub fn send(&mut self, angle_deg: f64) -> Result<(), ClientError> {
+    /// Starts streaming setpoints of `kind` (angles in degrees, or pressures in kPa).
+    pub fn start_kind(
+        hand: &'a mut Hand,
+        finger: &str,
+        kind: u8,
+        value: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<Self, ClientError> {
+        hand.command(finger, kind, value, priority, lease_ms)?;
+        Ok(Self { hand, finger: finger.to_owned(), kind, priority, lease_ms, last_sent: Instant::now(), value })
+    }
+
+    /// Sends a new angle or pressure (and renews the lease); a refusal of an earlier one surfaces
+    /// here.
+    pub fn send(&mut self, value: f64) -> Result<(), ClientError> {
         if let Some(refused) = self.hand.refusals()? {
             return Err(refused);
         }
-        self.angle_deg = angle_deg;
-        self.hand.send(&self.finger, setpoint_kind::ANGLE, angle_deg, self.priority, self.lease_ms)?;
+        self.value = value;
+        self.hand.send(&self.finger, self.kind, value, self.priority, self.lease_ms)?;
         self.last_sent = Instant::now();
         Ok(())
     }
@@ -309,7 +325,7 @@ impl<'a> Stream<'a> {
     /// Renews the lease if a quarter of it has passed since the last setpoint.
     pub fn keep_alive(&mut self) -> Result<(), ClientError> {
         if self.last_sent.elapsed() >= Duration::from_millis(u64::from(self.lease_ms) / 4) {
-            self.send(self.angle_deg)?;
+            self.send(self.value)?;
         }
         Ok(())
     }
@@ -320,11 +336,13 @@ impl<'a> Stream<'a> {
     }
 }
 
-/// A finger held under a lease that a thread of its own renews while the handle lives: the finger
+/// A finger held (at an angle, or a pressure) under a lease that a thread of its own renews while
+/// the handle lives: the finger
 /// stays the client's as long as the handle exists (and the process with it), and goes to its safe
 /// action within one lease when it does not. Dropping the handle releases the finger (it vents).
 pub struct LeasedFinger {
-    angle_bits: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// The angle or pressure to hold, as f64 bits.
+    target_bits: std::sync::Arc<std::sync::atomic::AtomicU64>,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     failure: std::sync::Arc<std::sync::Mutex<Option<ClientError>>>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -340,14 +358,36 @@ impl LeasedFinger {
         priority: u8,
         lease_ms: u32,
     ) -> Result<Self, ClientError> {
+        Self::hold_kind(instance, finger, setpoint_kind::ANGLE, angle_deg, priority, lease_ms)
+    }
+
+    /// Holds `finger` at a chamber pressure (kPa) instead of an angle.
+    pub fn hold_pressure(
+        instance: &str,
+        finger: &str,
+        pressure_kpa: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<Self, ClientError> {
+        Self::hold_kind(instance, finger, setpoint_kind::PRESSURE, pressure_kpa, priority, lease_ms)
+    }
+
+    fn hold_kind(
+        instance: &str,
+        finger: &str,
+        kind: u8,
+        value: f64,
+        priority: u8,
+        lease_ms: u32,
+    ) -> Result<Self, ClientError> {
         use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
         use std::sync::{Arc, Mutex};
-        let angle_bits = Arc::new(AtomicU64::new(angle_deg.to_bits()));
+        let target_bits = Arc::new(AtomicU64::new(value.to_bits()));
         let stop = Arc::new(AtomicBool::new(false));
         let failure = Arc::new(Mutex::new(None));
         let (started_tx, started_rx) = std::sync::mpsc::channel();
         let (instance, finger) = (instance.to_owned(), finger.to_owned());
-        let (bits, halt, failed) = (Arc::clone(&angle_bits), Arc::clone(&stop), Arc::clone(&failure));
+        let (bits, halt, failed) = (Arc::clone(&target_bits), Arc::clone(&stop), Arc::clone(&failure));
         let thread = std::thread::Builder::new()
             .name(format!("lease-{finger}"))
             .spawn(move || {
@@ -356,9 +396,10 @@ impl LeasedFinger {
                     Ok(hand) => hand,
                     Err(e) => return drop(started_tx.send(Err(e))),
                 };
-                let mut stream = match Stream::start(
+                let mut stream = match Stream::start_kind(
                     &mut hand,
                     &finger,
+                    kind,
                     f64::from_bits(bits.load(Ordering::Relaxed)),
                     priority,
                     lease_ms,
@@ -367,7 +408,7 @@ impl LeasedFinger {
                     Err(e) => return drop(started_tx.send(Err(e))),
                 };
                 let _ = started_tx.send(Ok(()));
-                let mut sent = stream.angle_deg;
+                let mut sent = stream.value;
                 while !halt.load(Ordering::Relaxed) {
                     let angle = f64::from_bits(bits.load(Ordering::Relaxed));
                     let result = if angle == sent { stream.keep_alive() } else { stream.send(angle) };
@@ -382,15 +423,15 @@ impl LeasedFinger {
             })
             .map_err(|e| ClientError::Ipc(format!("starting the lease thread: {e}")))?;
         match started_rx.recv() {
-            Ok(Ok(())) => Ok(Self { angle_bits, stop, failure, thread: Some(thread) }),
+            Ok(Ok(())) => Ok(Self { target_bits, stop, failure, thread: Some(thread) }),
             Ok(Err(e)) => Err(e),
             Err(_) => Err(ClientError::Ipc("the lease thread died at start".into())),
         }
     }
 
-    /// A new angle for the finger.
-    pub fn set(&self, angle_deg: f64) {
-        self.angle_bits.store(angle_deg.to_bits(), std::sync::atomic::Ordering::Relaxed);
+    /// A new angle (or pressure, for a handle from `hold_pressure`) for the finger.
+    pub fn set(&self, value: f64) {
+        self.target_bits.store(value.to_bits(), std::sync::atomic::Ordering::Relaxed);
     }
 
     /// Why the renewal stopped (a refusal, a lost daemon), if it did.

@@ -43,6 +43,15 @@ fn fingerctl_speaks_to_a_running_daemon() {
     assert_eq!(refused.status.code(), Some(3));
     assert!(text(&refused.stderr).contains("outside index's limits"), "{}", text(&refused.stderr));
 
+    let held = fingerctl(&instance, &["hold-pressure", "middle", "120"]);
+    assert!(held.status.success(), "{}", text(&held.stderr));
+    let too_high = fingerctl(&instance, &["hold-pressure", "middle", "400"]);
+    assert_eq!(too_high.status.code(), Some(3), "{}", text(&too_high.stderr));
+    assert!(text(&too_high.stderr).contains("kPa is outside middle's limits"), "{}", text(&too_high.stderr));
+    let status = fingerctl(&instance, &["status", "--json"]);
+    let json: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
+    assert_eq!(json["fingers"][2]["mode"], "pressure");
+
     let dir = tempfile_dir();
     let csv = dir.join("rec.csv");
     let record = fingerctl(&instance, &["record", "--duration-s", "0.5", "--out", csv.to_str().unwrap()]);

@@ -283,21 +283,8 @@ fn calibrate_table(path: &Path) -> Result<(), Failure> {
     let text = std::fs::read_to_string(path).map_err(|e| Failure::Input(format!("{name}: cannot read: {e}")))?;
     let points = calibrate::read_table(&text, &name).map_err(Failure::Input)?;
     let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(|e| Failure::Input(format!("{name}: {e}")))?;
-    println!("# θ = μ1·p² + μ2·p fitted by least squares to {} points of {name}", fit.points);
-    println!("# R² = {:.5}, RMSE = {:.3} deg; paste into the finger's section:", fit.r2, fit.rmse_deg);
-    println!("[finger.calibration]");
-    println!("mu1 = {:.4}", fit.mu1);
-    println!("mu2 = {:.4}", fit.mu2);
-    println!("dead_zone_mpa = {dead_zone_mpa:.4}");
-    let json = serde_json::json!({
-        "mu1": fit.mu1,
-        "mu2": fit.mu2,
-        "r2": fit.r2,
-        "rmse_deg": fit.rmse_deg,
-        "points": fit.points,
-        "dead_zone_mpa": dead_zone_mpa,
-    });
-    println!("{json}");
+    println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &name));
+    println!("{}", calibrate::json(&fit, dead_zone_mpa));
     Ok(())
 }
 

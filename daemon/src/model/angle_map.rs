@@ -148,7 +148,7 @@ pub fn fit_quadratic(points: &[(f64, f64)]) -> Result<QuadraticFit, FitError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::units::rad_to_deg;
 

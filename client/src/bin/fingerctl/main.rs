@@ -4,6 +4,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand};
+
+mod calibrate_angle;
 use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
 
 #[derive(Parser)]
@@ -27,6 +29,31 @@ enum Command {
     Set {
         finger: String,
         angle_deg: f64,
+        #[arg(long, default_value_t = 1)]
+        priority: u8,
+    },
+    /// Hold FINGER's chamber at PRESSURE_KPA, whatever its angle map says (it stays there after the
+    /// command exits).
+    HoldPressure {
+        finger: String,
+        pressure_kpa: f64,
+        #[arg(long, default_value_t = 1)]
+        priority: u8,
+    },
+    /// Calibrate FINGER's angle map on the rig: hold each pressure, take the finger's measured
+    /// angle (asked for, or --angles-deg), fit θ = μ1·p² + μ2·p and print the [finger.calibration]
+    /// snippet, then one JSON line.
+    CalibrateAngle {
+        finger: String,
+        /// Pressures to hold, kPa, comma-separated.
+        #[arg(long, value_delimiter = ',', num_args = 1.., required = true)]
+        pressures_kpa: Vec<f64>,
+        /// The measured angles at those pressures, degrees (for scripts; else each is asked for).
+        #[arg(long, value_delimiter = ',', num_args = 1.., allow_negative_numbers = true)]
+        angles_deg: Option<Vec<f64>>,
+        /// How long each pressure is held before its angle is taken, s.
+        #[arg(long, default_value_t = 1.5)]
+        settle_s: f64,
         #[arg(long, default_value_t = 1)]
         priority: u8,
     },
@@ -178,6 +205,15 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             names.iter().try_for_each(|f| hand.command(f, setpoint_kind::VENT, 0.0, 255, 0))
         }
         Command::ClearFault { finger } => hand.command(&finger, setpoint_kind::CLEAR_FAULT, 0.0, 255, 0),
+        Command::HoldPressure { finger, pressure_kpa, priority } => {
+            if !pressure_kpa.is_finite() {
+                return Err(ClientError::Input(format!("the pressure must be a finite number, got {pressure_kpa}")));
+            }
+            hand.command(&finger, setpoint_kind::PRESSURE, pressure_kpa, priority, 0)
+        }
+        Command::CalibrateAngle { finger, pressures_kpa, angles_deg, settle_s, priority } => {
+            calibrate_angle::run(&hand, instance, &finger, &pressures_kpa, angles_deg.as_deref(), settle_s, priority)
+        }
         Command::Step { finger, angles_deg, dwell_s, lease } => {
             positive("--dwell-s", dwell_s)?;
             if angles_deg.is_empty() {
@@ -209,22 +245,24 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
     }
 }
 
-/// The CSV columns of `record`: the finger, then the simulate CSV's columns that a real hand has.
-const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle";
+/// The CSV columns of `record`: the finger, then the simulate CSV's columns that a real hand has,
+/// and the simulated plant's true angle (NaN on hardware).
+const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle,theta_true_deg";
 
-type TelemetrySubscriber = iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
+pub(crate) type TelemetrySubscriber =
+    iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
 
 fn finger_names(status: &Status) -> Vec<String> {
     fingers(status).map(|f| f.name.as_str().to_owned()).collect()
 }
 
 /// A telemetry stream and the names of the fingers its samples carry, in order.
-fn telemetry_and_names(hand: &Hand) -> Result<(TelemetrySubscriber, Vec<String>), ClientError> {
+pub(crate) fn telemetry_and_names(hand: &Hand) -> Result<(TelemetrySubscriber, Vec<String>), ClientError> {
     let telemetry = hand.telemetry()?;
     Ok((telemetry, finger_names(&hand.status(Duration::from_secs(1))?)))
 }
 
-fn receive(
+pub(crate) fn receive(
     telemetry: &TelemetrySubscriber,
 ) -> Result<Option<iceoryx2::sample::Sample<iceoryx2::prelude::ipc::Service, Telemetry, ()>>, ClientError> {
     telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))
@@ -248,7 +286,7 @@ fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), Cli
                 let name = names.get(i).map_or("?", String::as_str);
                 writeln!(
                     csv,
-                    "{name},{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{name},{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                     f.setpoint_deg,
                     f.theta_est_deg,
                     f.p_ref_kpa,
@@ -261,7 +299,8 @@ fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), Cli
                     f.e_hat_kpa_per_s,
                     f.mode,
                     f.faults,
-                    sample.cycle
+                    sample.cycle,
+                    f.theta_true_deg
                 )
                 .map_err(io)?;
                 rows += 1;
@@ -318,11 +357,12 @@ fn mode_name(mode: u8) -> &'static str {
         softfinger_shared::mode::TRACKING => "tracking",
         softfinger_shared::mode::FAULTED => "faulted",
         softfinger_shared::mode::HOLDING => "holding",
+        softfinger_shared::mode::TRACKING_PRESSURE => "pressure",
         _ => "unknown",
     }
 }
 
-fn fingers(status: &Status) -> impl Iterator<Item = &softfinger_shared::FingerStatus> {
+pub(crate) fn fingers(status: &Status) -> impl Iterator<Item = &softfinger_shared::FingerStatus> {
     status.finger.iter().take(usize::from(status.finger_count))
 }
 

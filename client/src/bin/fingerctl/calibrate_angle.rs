@@ -1,0 +1,132 @@
+//! `fingerctl calibrate-angle`: holds a finger at each of a list of pressures (pressure setpoints,
+//! under a lease that a thread renews), waits for the pressure to settle, takes the angle measured
+//! on the rig (asked for on the terminal, or given with `--angles-deg`), then fits the angle map
+//! with the fit of `fingerd calibrate` and prints the `[finger.calibration]` snippet and its JSON.
+//! The finger is released (to its safe action) at the end, and on any error.
+
+use std::io::{BufRead, Write};
+use std::time::{Duration, Instant};
+
+use softfinger::calibrate;
+use softfinger_client::{ClientError, Hand, LeasedFinger};
+
+/// Lease of the held pressure, ms: a fingerctl that dies lets go within this.
+const LEASE_MS: u32 = 250;
+/// The pressure counts as settled within this of its setpoint (the larger of the two), kPa, %.
+const SETTLED_KPA: f64 = 1.0;
+const SETTLED_FRACTION: f64 = 0.01;
+/// How long a pressure may take to settle before the calibration gives up, s.
+const SETTLE_TIMEOUT_S: f64 = 15.0;
+
+pub fn run(
+    hand: &Hand,
+    instance: &str,
+    finger: &str,
+    pressures_kpa: &[f64],
+    angles_deg: Option<&[f64]>,
+    settle_s: f64,
+    priority: u8,
+) -> Result<(), ClientError> {
+    let status = hand.status(Duration::from_secs(1))?;
+    let fingers = crate::fingers(&status).collect::<Vec<_>>();
+    let Some(index) = fingers.iter().position(|f| f.name.as_str() == finger) else {
+        let names: Vec<&str> = fingers.iter().map(|f| f.name.as_str()).collect();
+        return Err(ClientError::Input(format!("no finger {finger:?}; the hand has {names:?}")));
+    };
+    let limit = fingers[index].max_pressure_kpa;
+    for &p in pressures_kpa {
+        if !(p.is_finite() && p > 0.0 && p <= limit) {
+            return Err(ClientError::Input(format!(
+                "--pressures-kpa: {p} is outside (0, {limit}] kPa, {finger}'s limit"
+            )));
+        }
+    }
+    if let Some(angles) = angles_deg {
+        if angles.len() != pressures_kpa.len() {
+            return Err(ClientError::Input(format!(
+                "--angles-deg has {} angles for {} pressures",
+                angles.len(),
+                pressures_kpa.len()
+            )));
+        }
+        if let Some(bad) = angles.iter().find(|a| !a.is_finite()) {
+            return Err(ClientError::Input(format!("--angles-deg: {bad} is not a finite number")));
+        }
+    }
+    if !(settle_s.is_finite() && (0.0..=60.0).contains(&settle_s)) {
+        return Err(ClientError::Input(format!("--settle-s must lie in [0, 60] s, got {settle_s}")));
+    }
+    let (telemetry, _) = crate::telemetry_and_names(hand)?;
+    let held = LeasedFinger::hold_pressure(instance, finger, pressures_kpa[0], priority, LEASE_MS)?;
+    let mut stdin = std::io::stdin().lock();
+    let mut points = vec![(0.0, 0.0)];
+    for (i, &pressure_kpa) in pressures_kpa.iter().enumerate() {
+        held.set(pressure_kpa);
+        let settled = settle(&telemetry, index, pressure_kpa, settle_s, &held)?;
+        let angle = match angles_deg {
+            Some(angles) => angles[i],
+            None => ask(&mut stdin, finger, settled)?,
+        };
+        points.push((pressure_kpa * 1e-3, angle));
+    }
+    drop(held);
+    let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(ClientError::Input)?;
+    println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &format!("{finger} on the rig")));
+    println!("{}", calibrate::json(&fit, dead_zone_mpa));
+    Ok(())
+}
+
+/// Waits `settle_s`, then until the measured pressure's mean over the last 0.2 s is at the
+/// setpoint; returns it, kPa.
+fn settle(
+    telemetry: &crate::TelemetrySubscriber,
+    index: usize,
+    target_kpa: f64,
+    settle_s: f64,
+    held: &LeasedFinger,
+) -> Result<f64, ClientError> {
+    let start = Instant::now();
+    let mut window: std::collections::VecDeque<(Instant, f64)> = std::collections::VecDeque::new();
+    loop {
+        if let Some(failure) = held.failure() {
+            return Err(failure);
+        }
+        while let Some(sample) = crate::receive(telemetry)? {
+            if let Some(f) = sample.finger.get(index) {
+                window.push_back((Instant::now(), f.p_meas_kpa));
+            }
+        }
+        while window.front().is_some_and(|(at, _)| at.elapsed() > Duration::from_millis(200)) {
+            window.pop_front();
+        }
+        let mean = window.iter().map(|(_, p)| p).sum::<f64>() / window.len().max(1) as f64;
+        let close = (mean - target_kpa).abs() <= SETTLED_KPA.max(SETTLED_FRACTION * target_kpa);
+        let waited = start.elapsed().as_secs_f64();
+        if waited >= settle_s && !window.is_empty() && close {
+            return Ok(mean);
+        }
+        if waited > settle_s + SETTLE_TIMEOUT_S {
+            return Err(ClientError::Timeout(format!(
+                "the pressure to settle at {target_kpa} kPa (it reads {mean:.1} kPa): a leak, or a supply below it?"
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Asks for the angle measured at a pressure until a number comes.
+fn ask(stdin: &mut impl BufRead, finger: &str, pressure_kpa: f64) -> Result<f64, ClientError> {
+    loop {
+        eprint!("{finger} holds {pressure_kpa:.1} kPa: its measured angle, degrees? ");
+        let _ = std::io::stderr().flush();
+        let mut line = String::new();
+        let read = stdin.read_line(&mut line).map_err(|e| ClientError::Input(format!("reading the angle: {e}")))?;
+        if read == 0 {
+            return Err(ClientError::Input("no angle given (end of input)".into()));
+        }
+        match line.trim().parse::<f64>() {
+            Ok(angle) if angle.is_finite() => return Ok(angle),
+            _ => eprintln!("{:?} is not a number of degrees; again", line.trim()),
+        }
+    }
+}

@@ -1,0 +1,110 @@
+//! `fingerctl calibrate-angle` on a daemon (run in this test process) whose simulated fingers bend
+//! along true angle maps other than their calibration (`[finger.plant]` of two fingers): the test
+//! answers each of the command's prompts with the plant's true angle, as a person with a
+//! protractor would, then runs the fitted calibration on the same plant and checks that the finger
+//! goes where it is told.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
+use softfinger::sim::{batch, scenario::Scenario};
+use softfinger_client::Hand;
+
+/// The true maps of thumb and index: μ1 ±15 %, μ2 ±3, dead zones at both ends of 0.03–0.08 MPa.
+const TRUTHS: [(&str, f64, f64, f64); 2] =
+    [("thumb", 1.15 * 1176.96, 1.61 + 3.0, 0.08), ("index", 0.85 * 1176.96, 1.61 - 3.0, 0.03)];
+
+/// The shipped configuration with the true maps as those fingers' own plants.
+fn with_true_maps() -> String {
+    let mut text = SIM_CONFIG.to_owned();
+    for (name, mu1, mu2, dead_zone) in TRUTHS {
+        let section = format!("name = \"{name}\"\n");
+        let plant = format!(
+            "{section}\n[finger.plant]\nangle_mu1 = {mu1}\nangle_mu2 = {mu2}\nangle_dead_zone_mpa = {dead_zone}\n"
+        );
+        text = text.replacen(&section, &plant, 1);
+    }
+    text
+}
+
+/// The steady error of the step scenario on finger `index`'s plant, calibrated as given (mean
+/// over the seeds of `batch::SEEDS`).
+fn steady_error(config: &Config, index: usize, calibration: Option<(f64, f64, f64)>) -> f64 {
+    let mut config = config.clone();
+    config.fingers.swap(0, index);
+    if let Some((mu1, mu2, dead_zone_mpa)) = calibration {
+        let c = &mut config.fingers[0].calibration;
+        (c.mu1, c.mu2, c.dead_zone_mpa) = (mu1, mu2, dead_zone_mpa);
+    }
+    let runs = batch::run_seeds(&config, &Scenario::built_in("step").unwrap(), ControllerKind::AsmcEso, None);
+    batch::mean(&runs, |m| m.steady_error_deg).unwrap()
+}
+
+fn connect(instance: &str) -> Hand {
+    for _ in 0..200 {
+        if let Ok(hand) = Hand::connect(instance) {
+            return hand;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    panic!("no daemon on {instance}");
+}
+
+/// Runs `fingerctl calibrate-angle` on `finger`, answering with its true angle; returns the fit.
+fn calibrate(instance: &str, finger: &str, index: usize) -> (f64, f64, f64) {
+    let hand = connect(instance);
+    let telemetry = hand.telemetry().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
+        .args(["--instance", instance, "calibrate-angle", finger, "--pressures-kpa", "60,100,140,180,220,260"])
+        .args(["--settle-s", "0.6"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut answers = child.stdin.take().unwrap();
+    let mut prompts = BufReader::new(child.stderr.take().unwrap());
+    let (mut prompt, mut answered) = (Vec::new(), 0);
+    // A prompt ends in "? " without a newline: read up to the '?'.
+    while prompts.read_until(b'?', &mut prompt).unwrap() > 0 {
+        let asked = String::from_utf8_lossy(&prompt).contains("measured angle");
+        prompt.clear();
+        if !asked {
+            continue;
+        }
+        let mut true_angle = f64::NAN;
+        while let Some(sample) = telemetry.receive().unwrap() {
+            true_angle = sample.finger[index].theta_true_deg;
+        }
+        writeln!(answers, "{true_angle}").unwrap();
+        answered += 1;
+    }
+    let output = child.wait_with_output().unwrap();
+    assert!(output.status.success(), "fingerctl calibrate-angle {finger} failed");
+    assert_eq!(answered, 6, "one prompt per pressure");
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert!(stdout.contains("[finger.calibration]"), "{stdout}");
+    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    (json["mu1"].as_f64().unwrap(), json["mu2"].as_f64().unwrap(), json["dead_zone_mpa"].as_f64().unwrap())
+}
+
+#[test]
+fn a_finger_recalibrated_on_the_rig_goes_where_it_is_told() {
+    let config = Config::parse(&with_true_maps(), "true-maps.toml").unwrap();
+    let instance = format!("cal{}", std::process::id());
+    let (daemon_instance, daemon_config) = (instance.clone(), config.clone());
+    let daemon = std::thread::spawn(move || softfinger::daemon::run::run(&daemon_config, &daemon_instance));
+    let fits: Vec<_> = TRUTHS.iter().enumerate().map(|(i, (name, ..))| calibrate(&instance, name, i)).collect();
+    nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM).unwrap();
+    daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");
+
+    for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUTHS.into_iter().zip(fits).enumerate() {
+        let (before, after) = (steady_error(&config, i, None), steady_error(&config, i, Some(fitted)));
+        eprintln!(
+            "{name}: true map ({mu1:.1}, {mu2:.2}, {dead_zone}), fitted {fitted:?}; steady error {before:.3}° → {after:.4}°"
+        );
+        assert!(after <= 0.1, "{name}: steady error {after}° after recalibration (was {before}°)");
+    }
+}
