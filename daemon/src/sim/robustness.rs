@@ -38,6 +38,20 @@ pub const RANGES: [Range; 10] = [
     Range { name: "leak_ratio", low: 0.005, nominal: 0.02, high: 0.05 },
 ];
 
+/// The plausible rig of the sweep, one value per range of `RANGES`.
+const PLAUSIBLE_RIG: [(&str, f64); RANGES.len()] = [
+    ("conductance_scale", 0.8),
+    ("critical_ratio", 0.3),
+    ("valve_delay_ms", 2.0),
+    ("valve_min_on_ms", 1.0),
+    ("dead_volume_ml", 2.0),
+    ("natural_scale", 10.5 / 12.0),
+    ("damping_scale", 0.33 / 0.4),
+    ("sensor_noise_kpa", 0.6),
+    ("supply_kpa", 380.0),
+    ("leak_ratio", 0.02),
+];
+
 /// Indices into `RANGES`, by meaning.
 const NATURAL: usize = 5;
 const DAMPING: usize = 6;
@@ -96,8 +110,9 @@ pub struct Sweep {
 
 pub const SWEEP: Sweep = Sweep { corners: 16, inside: 24, seeds: 3, seed: 7 };
 
-/// The plants of the sweep: the nominal one, each range's two ends alone, `corners` random
-/// corners (every range at one of its ends) and `inside` random points inside every range.
+/// The plants of the sweep: the nominal one, each range's two ends alone, a plausible rig,
+/// `corners` random corners (every range at one of its ends) and `inside` random points inside
+/// every range.
 pub fn plants(corners: usize, inside: usize, seed: u64) -> Vec<Variation> {
     let mut list = vec![Variation::nominal("nominal")];
     for (i, range) in RANGES.iter().enumerate() {
@@ -110,6 +125,14 @@ pub fn plants(corners: usize, inside: usize, seed: u64) -> Vec<Variation> {
             list.push(v);
         }
     }
+    // A plausible rig: valves 20 % weaker and 1 ms slower than their data sheet, a softer finger,
+    // a noisier sensor.
+    let mut plausible = Variation::nominal("plausible rig");
+    for (value, (name, to)) in plausible.values.iter_mut().zip(RANGES.iter().map(|r| r.name).zip(PLAUSIBLE_RIG)) {
+        debug_assert_eq!(name, to.0);
+        *value = to.1;
+    }
+    list.push(plausible);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for k in 0..corners {
         let mut v = Variation::nominal(&format!("corner {k}"));
