@@ -199,7 +199,7 @@ fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, 
     }
     let found = match config.hardware.backend {
         softfinger::config::BackendKind::Sim => commission::commission_simulated(&config, finger, seed),
-        softfinger::config::BackendKind::Hardware => commission_hardware(&config, finger),
+        softfinger::config::BackendKind::Hardware => commission::commission_hardware(&config, finger),
     }
     .map_err(|e| Failure::Runtime(format!("commissioning {:?}: {e}", finger.name)))?;
     let edited = commission::config_edit::with_model(&text, &source_name, &finger.name, &found)
@@ -237,26 +237,6 @@ fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, 
 /// Whether two paths name the same file (when both exist).
 fn same_file(a: &Path, b: &Path) -> bool {
     matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b)
-}
-
-/// Commissions a finger on the real valves and sensor, one period of the loop's rate at a time.
-fn commission_hardware(
-    config: &Config,
-    finger: &softfinger::config::FingerConfig,
-) -> Result<softfinger::commission::Identified, softfinger::commission::CommissionError> {
-    use softfinger::commission::{self, CommissionError};
-    let mut hand = softfinger::hw::hardware_hand::HardwareHand::open(config).map_err(CommissionError::Hardware)?;
-    let index = config.fingers.iter().position(|f| f.name == finger.name).unwrap_or(0);
-    let supply = config.supply.pressure_kpa;
-    let period = config.period_s();
-    let (steps, ceiling) = commission::steps(finger, supply, period);
-    let tick = std::time::Duration::from_secs_f64(period);
-    let mut next = std::time::Instant::now() + tick;
-    let record = commission::run(&mut hand, config.fingers.len(), index, steps, ceiling, period, |_| {
-        std::thread::sleep(next.saturating_duration_since(std::time::Instant::now()));
-        next += tick;
-    })?;
-    commission::identify(&record, finger, supply)
 }
 
 fn load_config(path: Option<&Path>) -> Result<Config, Failure> {

@@ -17,7 +17,7 @@ use crate::config::{Config, FingerConfig};
 use crate::control::valve_command::ValveCommand;
 use crate::hw::{PressureInputs, ValveBank};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
-use analysis::{FlowFit, LeakFit};
+use analysis::FlowFit;
 use procedure::{Experiment, Record, Step, Valve};
 
 /// The longest pulse tried for the minimum useful pulse, s.
@@ -167,7 +167,7 @@ pub fn identify(record: &Record, finger: &FingerConfig, supply_kpa: f64) -> Resu
     let volume = ml_to_m3(m.volume_ml);
     let k_r_t = m.polytropic_k * AIR_GAS_CONSTANT * temperature;
     let conductance = |fit: &FlowFit| fit.gain * volume / k_r_t;
-    let leak_conductance = leak_conductance(&leak, volume, k_r_t);
+    let leak_conductance = leak.gain * volume / k_r_t;
     Ok(Identified {
         valve_conductance: conductance(&fill),
         valve_critical_ratio: fill.critical_ratio,
@@ -184,10 +184,6 @@ pub fn identify(record: &Record, finger: &FingerConfig, supply_kpa: f64) -> Resu
     })
 }
 
-fn leak_conductance(leak: &LeakFit, volume: f64, k_r_t: f64) -> f64 {
-    leak.gain * volume / k_r_t
-}
-
 /// Commissions finger `finger` of `config` on its simulated plant with noise seed `seed`.
 pub fn commission_simulated(config: &Config, finger: &FingerConfig, seed: u64) -> Result<Identified, CommissionError> {
     use crate::sim::plant::{FingerPlant, SimHand};
@@ -196,6 +192,23 @@ pub fn commission_simulated(config: &Config, finger: &FingerConfig, seed: u64) -
     let mut hand = SimHand::new(vec![FingerPlant::new(config.plant_params(finger, supply), seed)]);
     let (steps, ceiling) = steps(finger, supply, period);
     let record = run(&mut hand, 1, 0, steps, ceiling, period, |hand| hand.advance(period))?;
+    identify(&record, finger, supply)
+}
+
+/// Commissions finger `finger` of `config` on the real valves and sensor (the daemon stopped), one
+/// period of the loop's rate at a time; the other fingers are held vented.
+pub fn commission_hardware(config: &Config, finger: &FingerConfig) -> Result<Identified, CommissionError> {
+    let mut hand = crate::hw::hardware_hand::HardwareHand::open(config).map_err(CommissionError::Hardware)?;
+    let index = config.fingers.iter().position(|f| f.name == finger.name).unwrap_or(0);
+    let supply = config.supply.pressure_kpa;
+    let period = config.period_s();
+    let (steps, ceiling) = steps(finger, supply, period);
+    let tick = std::time::Duration::from_secs_f64(period);
+    let mut next = std::time::Instant::now() + tick;
+    let record = run(&mut hand, config.fingers.len(), index, steps, ceiling, period, |_| {
+        std::thread::sleep(next.saturating_duration_since(std::time::Instant::now()));
+        next += tick;
+    })?;
     identify(&record, finger, supply)
 }
 

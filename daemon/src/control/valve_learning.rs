@@ -244,7 +244,8 @@ impl ValveLearning {
     /// the observer sees it (taken only while the valves rest: during a pulse the observer's
     /// disturbance holds the valves' own errors).
     pub fn observe(&mut self, measured_pa: f64, command: ValveCommand, model_increments: [f64; 2], drift: f64) {
-        if self.resting() {
+        let resting = self.resting();
+        if resting {
             self.drift = drift;
         }
         let drift = self.drift;
@@ -256,7 +257,7 @@ impl ValveLearning {
             }
             Some(previous) => {
                 self.update_bank(measured_pa, previous, drift);
-                if self.resting() {
+                if resting {
                     self.update_noise(measured_pa - previous);
                 }
             }
