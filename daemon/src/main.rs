@@ -169,6 +169,7 @@ fn simulate(
         let period_ms = 1e3 * config.period_s();
         object.insert("learned_delay_ms".into(), (known.delay_periods as f64 * period_ms).into());
         object.insert("learned_min_on_ms".into(), (f64::from(known.min_on_periods) * period_ms).into());
+        object.insert("learned_opening_lag_ms".into(), (f64::from(known.opening_lag_periods) * period_ms).into());
         object.insert("learned_gain_k1".into(), known.gain[0].into());
         object.insert("learned_gain_k2".into(), known.gain[1].into());
         object.insert("learned_noise_kpa".into(), (known.noise_pa * 1e-3).into());

@@ -114,9 +114,9 @@ impl FingerConfig {
                     delay_periods,
                     gain: [1.0; 2],
                     min_on_periods,
-                    // A minimum pulse longer than the delay is the coil's pick-up time (it also
-                    // delays the opening); one within the delay says nothing of it.
-                    pick_up_periods: if min_on_periods as usize > delay_periods { min_on_periods } else { 0 },
+                    // A minimum pulse longer than the delay is the coil's pick-up time: it delays
+                    // the opening (not the closing) by the difference.
+                    opening_lag_periods: min_on_periods.saturating_sub(delay_periods as u32),
                     noise_pa: 0.0,
                 };
                 let limits = g.learn_valves.then(|| LearningLimits {

@@ -10,7 +10,7 @@
 use crate::control::eso::Eso;
 use crate::control::reference::Reference;
 use crate::control::valve_command::ValveCommand;
-use crate::control::valve_learning::{LearnedValves, LearningLimits, ValveLearning, delivers, pick_up_lag};
+use crate::control::valve_learning::{LearnedValves, LearningLimits, ValveLearning, delivers};
 use crate::control::valve_realiser::{HoldBand, ValveRealiser};
 use crate::model::valve_flow::ValvePair;
 
@@ -138,7 +138,7 @@ impl AsmcEso {
     fn delivered(&self, age: usize) -> ValveCommand {
         let (command, run) = self.history[(self.newest + MAX_DELAY_PERIODS + 1 - age) % (MAX_DELAY_PERIODS + 1)];
         let known = self.valves_known;
-        if command == ValveCommand::Hold || delivers(run, known.delay_periods, known.pick_up_periods) {
+        if command == ValveCommand::Hold || delivers(run, known.opening_lag_periods) {
             command
         } else {
             ValveCommand::Hold
@@ -186,8 +186,8 @@ impl AsmcEso {
         let vent_rate = -b_hat * self.flow(ValveCommand::Vent, predicted).min(0.0);
         let min_on_periods = self.valves_known.min_on_periods;
         realiser.set_min_on_periods(min_on_periods);
-        // The smallest pulse lets air through for its length less the pick-up lag.
-        let open_periods = min_on_periods.saturating_sub(pick_up_lag(delay, self.valves_known.pick_up_periods));
+        // The smallest pulse lets air through for its length less the opening lag.
+        let open_periods = min_on_periods.saturating_sub(self.valves_known.opening_lag_periods);
         let pulse_pa = fill_rate.max(vent_rate) * f64::from(open_periods.max(1)) * h;
         // Where the reference will be, relative to where the chamber drifts by itself (a leak makes
         // a still reference a rising one).

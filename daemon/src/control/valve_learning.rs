@@ -7,11 +7,12 @@
 //!   error is left with them, follow from a handful of running sums. The candidate that leaves the
 //!   least error has the delay, and its gains are the valves' gains. Fitting the gains per
 //!   candidate keeps a wrong gain from passing for a wrong delay.
+//! - **Opening lag.** A coil whose pick-up time is longer than the delay opens later than it
+//!   closes: the first periods of every opening move no air (`delivers`). A second bank, one
+//!   predictor per candidate lag at the chosen delay, finds it the same way.
 //! - **Minimum useful pulse.** An opening that the model says should have moved the pressure
 //!   clearly, and that did not, was shorter than the valve's pick-up time: the shortest pulse the
-//!   controller commands is raised past it. A pick-up time longer than the delay also delays the
-//!   opening (not the closing): a command is delivered only once the valve has been commanded open
-//!   for `pick_up_lag` periods (`delivers`).
+//!   controller commands is raised past it.
 //! - **Noise** of the measurement: from the differences of successive readings while no valve acts.
 //!
 //! Plain arrays, no allocation, no clock: time is counted in control periods.
@@ -49,15 +50,14 @@ const COMPLETION_MARGIN: usize = 6;
 /// Gain estimates are kept within these bounds (true over model flow).
 const GAIN_LIMITS: (f64, f64) = (0.25, 4.0);
 
-/// Periods by which a valve's opening lags its delay: the pick-up time beyond the delay.
-pub fn pick_up_lag(delay_periods: usize, min_on_periods: u32) -> u32 {
-    min_on_periods.saturating_sub(delay_periods as u32)
-}
+/// The longest opening lag the second bank considers, periods.
+const MAX_OPENING_LAG: usize = 40;
 
 /// Whether a command to open, issued after the valve had been commanded open for `run` periods
-/// (itself included), reaches the chamber after the delay: only once the coil has picked up.
-pub fn delivers(run: u32, delay_periods: usize, min_on_periods: u32) -> bool {
-    run > pick_up_lag(delay_periods, min_on_periods)
+/// (itself included), reaches the chamber after the delay: only once the coil has picked up, that
+/// is past the opening lag.
+pub fn delivers(run: u32, opening_lag_periods: u32) -> bool {
+    run > opening_lag_periods
 }
 
 /// What has been learned of a finger's valves.
@@ -68,11 +68,11 @@ pub struct LearnedValves {
     /// True flow over model flow, K1 and K2.
     pub gain: [f64; 2],
     /// Shortest pulse worth commanding, periods: the model's minimum pulse, or the valve's pick-up
-    /// time once a shorter pulse was seen to move no air.
+    /// time once a shorter pulse was seen to move no air. Always longer than the opening lag.
     pub min_on_periods: u32,
-    /// The valve's pick-up time as far as known, periods: a pulse shorter than this moves no air,
-    /// and one longer opens after the larger of it and the delay (0: no evidence of one).
-    pub pick_up_periods: u32,
+    /// Periods at the start of each opening that move no air beyond the delay: the coil's pick-up
+    /// time less the delay, when it is longer.
+    pub opening_lag_periods: u32,
     /// Standard deviation of the pressure measurement, Pa.
     pub noise_pa: f64,
 }
@@ -155,10 +155,14 @@ pub struct ValveLearning {
     recent: [f64; LEVEL],
     recent_count: usize,
     last_measurement: Option<f64>,
+    /// Candidate delays at the learned opening lag.
     bank: [Candidate; MAX_LAG + 1],
-    /// The candidate that leaves the least error now, and for how many active periods it has.
-    leading: usize,
-    leading_for: u32,
+    /// Candidate opening lags at the learned delay.
+    lag_bank: [Candidate; MAX_OPENING_LAG + 1],
+    /// The delay and the opening lag that leave the least error now, and for how many comparisons
+    /// they have.
+    leading: Leading,
+    leading_lag: Leading,
     /// The largest model increment seen per valve, Pa (scales the evidence needed for a gain).
     typical_increment: [f64; 2],
     quiet_for: u32,
@@ -174,6 +178,25 @@ pub struct ValveLearning {
     last_command: ValveCommand,
 }
 
+/// The candidate of a bank that left the least error at the latest comparisons.
+#[derive(Clone, Copy, Debug)]
+struct Leading {
+    candidate: usize,
+    comparisons: u32,
+}
+
+impl Leading {
+    /// Counts a comparison that `best` won; true once it has won enough in a row to be adopted.
+    fn won_by(&mut self, best: usize) -> bool {
+        if best == self.candidate {
+            self.comparisons = self.comparisons.saturating_add(1);
+        } else {
+            *self = Leading { candidate: best, comparisons: 0 };
+        }
+        self.comparisons >= DELAY_PERSISTENCE
+    }
+}
+
 /// Short openings pooled: one alone may be lost in the noise, a few together are not.
 #[derive(Clone, Copy, Debug, Default)]
 struct ShortOpenings {
@@ -187,7 +210,12 @@ impl ValveLearning {
     /// Starts from the model's values.
     pub fn new(prior: LearnedValves, limits: LearningLimits) -> Self {
         let limits = LearningLimits { max_delay_periods: limits.max_delay_periods.min(MAX_LAG), ..limits };
-        let prior = LearnedValves { delay_periods: prior.delay_periods.min(limits.max_delay_periods), ..prior };
+        let opening_lag_periods = prior.opening_lag_periods.min(MAX_OPENING_LAG as u32);
+        let prior = LearnedValves {
+            delay_periods: prior.delay_periods.min(limits.max_delay_periods),
+            opening_lag_periods,
+            ..prior
+        };
         Self {
             limits,
             prior,
@@ -199,8 +227,9 @@ impl ValveLearning {
             recent_count: 0,
             last_measurement: None,
             bank: [Candidate::default(); MAX_LAG + 1],
-            leading: prior.delay_periods,
-            leading_for: 0,
+            lag_bank: [Candidate::default(); MAX_OPENING_LAG + 1],
+            leading: Leading { candidate: prior.delay_periods, comparisons: 0 },
+            leading_lag: Leading { candidate: prior.opening_lag_periods as usize, comparisons: 0 },
             typical_increment: [0.0; 2],
             quiet_for: u32::MAX,
             active_periods: 0,
@@ -228,15 +257,12 @@ impl ValveLearning {
         self.last_command = ValveCommand::Hold;
     }
 
-    /// The increment of valve `valve`'s command `age` periods ago if it reaches the chamber with a
-    /// delay of `delay` periods (0 if the valve was closed, or not yet picked up).
-    fn delivered(&self, valve: usize, age: usize, delay: usize) -> f64 {
-        let slot = (self.newest + RING - age) % RING;
-        if delivers(self.runs[valve][slot], delay, self.learned.pick_up_periods) {
-            self.increments[valve][slot]
-        } else {
-            0.0
-        }
+    /// The increment of valve `valve`'s command `delay` periods ago, if it reaches the chamber now
+    /// with that delay and an opening lag of `lag` periods (0 if the valve was closed, or not yet
+    /// picked up).
+    fn delivered(&self, valve: usize, delay: usize, lag: u32) -> f64 {
+        let slot = (self.newest + RING - delay) % RING;
+        if delivers(self.runs[valve][slot], lag) { self.increments[valve][slot] } else { 0.0 }
     }
 
     /// One period: the measurement, the command just issued, the pressure change per period each
@@ -251,7 +277,7 @@ impl ValveLearning {
         let drift = self.drift;
         match self.last_measurement {
             None => {
-                for candidate in &mut self.bank {
+                for candidate in self.bank.iter_mut().chain(&mut self.lag_bank) {
                     *candidate = Candidate { predicted: measured_pa, ..*candidate };
                 }
             }
@@ -300,22 +326,29 @@ impl ValveLearning {
     /// `drift`: the leak's pressure change per period, which every candidate adds.
     fn update_bank(&mut self, measured: f64, previous: f64, drift: f64) {
         let active = self.quiet_for < QUIET_PERIODS;
-        let forget = 1.0 - 1.0 / BANK_MEMORY_PERIODS;
-        for lag in 0..=self.limits.max_delay_periods {
-            // The increments that reached the chamber during the last period, were the delay `lag`.
-            let delivered = [self.delivered(0, lag, lag), self.delivered(1, lag, lag)];
-            let c = &mut self.bank[lag];
+        let advance = |c: &mut Candidate, delivered: [f64; 2]| {
             c.predicted += delivered[0] + delivered[1] + drift + PULL * (previous - c.predicted);
             for (s, d) in c.sensitivity.iter_mut().zip(delivered) {
                 *s = (1.0 - PULL) * *s + d;
             }
             if active {
+                let forget = 1.0 - 1.0 / BANK_MEMORY_PERIODS;
                 let e = measured - c.predicted;
                 let [s1, s2] = c.sensitivity;
                 for (sum, term) in c.sums.iter_mut().zip([e * e, e * s1, e * s2, s1 * s1, s2 * s2, s1 * s2]) {
                     *sum = forget * *sum + term;
                 }
             }
+        };
+        let (delay, lag) = (self.learned.delay_periods, self.learned.opening_lag_periods);
+        for candidate in 0..=self.limits.max_delay_periods {
+            // The increments that reached the chamber during the last period, were the delay this.
+            let delivered = [self.delivered(0, candidate, lag), self.delivered(1, candidate, lag)];
+            advance(&mut self.bank[candidate], delivered);
+        }
+        for candidate in 0..=self.max_opening_lag() {
+            let delivered = [self.delivered(0, delay, candidate as u32), self.delivered(1, delay, candidate as u32)];
+            advance(&mut self.lag_bank[candidate], delivered);
         }
         if active {
             self.active_periods = self.active_periods.wrapping_add(1);
@@ -325,25 +358,40 @@ impl ValveLearning {
         }
     }
 
-    /// The candidate that leaves the least error gives the delay and the gains.
+    /// The candidates that leave the least error give the delay, the opening lag and the gains.
     fn choose(&mut self) {
         let evidence = self.typical_increment.map(|i| GAIN_EVIDENCE_PERIODS * i * i);
         let fits: [([f64; 2], f64); MAX_LAG + 1] = std::array::from_fn(|lag| self.bank[lag].fit(evidence));
-        let lags = 0..=self.limits.max_delay_periods;
-        let best = lags.min_by(|&a, &b| fits[a].1.total_cmp(&fits[b].1)).unwrap_or(0);
-        if best == self.leading {
-            self.leading_for = self.leading_for.saturating_add(1);
-        } else {
-            (self.leading, self.leading_for) = (best, 0);
+        let least = |errors: &mut dyn Iterator<Item = (usize, f64)>| {
+            errors.min_by(|a, b| a.1.total_cmp(&b.1)).map_or(0, |(candidate, _)| candidate)
+        };
+        let best_delay = least(&mut (0..=self.limits.max_delay_periods).map(|d| (d, fits[d].1)));
+        if self.leading.won_by(best_delay) {
+            self.learned.delay_periods = best_delay;
         }
-        if self.leading_for >= DELAY_PERSISTENCE {
-            self.learned.delay_periods = best;
+        let best_lag = least(&mut (0..=self.max_opening_lag()).map(|l| (l, self.lag_bank[l].fit(evidence).1)));
+        if self.leading_lag.won_by(best_lag) {
+            self.learned.opening_lag_periods = best_lag as u32;
         }
+        self.keep_min_on_past_lag();
         let (correction, _) = fits[self.learned.delay_periods];
         for ((gain, prior), c) in self.learned.gain.iter_mut().zip(self.prior.gain).zip(correction) {
             // An unfitted valve (no evidence yet) keeps the prior.
             *gain = if c != 0.0 && c.is_finite() { (1.0 + c).clamp(GAIN_LIMITS.0, GAIN_LIMITS.1) } else { prior };
         }
+    }
+
+    /// The longest opening lag considered: one that leaves a pulse of the longest minimum pulse.
+    fn max_opening_lag(&self) -> usize {
+        (self.limits.max_min_on_periods.saturating_sub(1) as usize).min(MAX_OPENING_LAG)
+    }
+
+    /// The shortest pulse must let some air through by the model: were it no longer than the
+    /// opening lag, the shortest pulses would be expected to move nothing and could never show
+    /// that they are too short.
+    fn keep_min_on_past_lag(&mut self) {
+        let shortest = (self.learned.opening_lag_periods + 1).min(self.limits.max_min_on_periods);
+        self.learned.min_on_periods = self.learned.min_on_periods.max(shortest);
     }
 
     /// The mean of the latest measurements (fewer than LEVEL at the start).
@@ -384,7 +432,8 @@ impl ValveLearning {
             return;
         }
         if opening.age as usize > delay {
-            opening.expected += self.learned.gain[opening.valve] * self.delivered(opening.valve, delay, delay);
+            let lag = self.learned.opening_lag_periods;
+            opening.expected += self.learned.gain[opening.valve] * self.delivered(opening.valve, delay, lag);
         }
         let complete = opening.closed_for.is_some_and(|c| c as usize >= reach + LEVEL / 2 + COMPLETION_MARGIN);
         if complete {
@@ -395,8 +444,7 @@ impl ValveLearning {
     }
 
     /// Pools a short opening with the others since the last verdict; once together they are
-    /// informative, raises the pick-up time (and with it the minimum pulse) past them if they moved
-    /// no air.
+    /// informative, raises the minimum pulse past them if they moved no air.
     fn judge(&mut self, opening: Opening) {
         let Some(level) = self.level() else { return };
         // Only the shortest pulses say whether the shortest pulse works.
@@ -413,15 +461,15 @@ impl ValveLearning {
         }
         let pool = std::mem::take(&mut self.short_openings);
         if pool.measured / pool.expected < SWALLOWED_RATIO {
-            let pick_up = (pool.longest + 1).min(self.limits.max_min_on_periods);
-            if pick_up > self.learned.pick_up_periods {
-                self.learned.pick_up_periods = pick_up;
-                self.learned.min_on_periods = self.learned.min_on_periods.max(pick_up);
-                // The bank's evidence was gathered with a valve that opened sooner.
-                for candidate in &mut self.bank {
+            let shortest = (pool.longest + 1).min(self.limits.max_min_on_periods);
+            if shortest > self.learned.min_on_periods {
+                self.learned.min_on_periods = shortest;
+                // The banks' evidence holds pulses that the model took for delivered.
+                for candidate in self.bank.iter_mut().chain(&mut self.lag_bank) {
                     candidate.sums = [0.0; 6];
                 }
-                self.leading_for = 0;
+                self.leading.comparisons = 0;
+                self.leading_lag.comparisons = 0;
             }
         }
     }
@@ -480,7 +528,8 @@ mod tests {
             // this one, once picked up; a pulse shorter than the pick-up time moves no air at all.
             let slot = (newest + RING - truth.delay) % RING;
             let delivered = history[slot];
-            let picked_up = length >= truth.min_on && delivers(runs[slot], truth.delay, truth.min_on);
+            let lag = truth.min_on.saturating_sub(truth.delay as u32);
+            let picked_up = length >= truth.min_on && delivers(runs[slot], lag);
             if delivered != ValveCommand::Hold && picked_up {
                 let valve = usize::from(delivered == ValveCommand::Vent);
                 pressure += truth.gain[valve] * model[valve];
@@ -490,7 +539,7 @@ mod tests {
     }
 
     const PRIOR: LearnedValves =
-        LearnedValves { delay_periods: 5, gain: [1.0; 2], min_on_periods: 5, pick_up_periods: 0, noise_pa: 0.0 };
+        LearnedValves { delay_periods: 5, gain: [1.0; 2], min_on_periods: 5, opening_lag_periods: 0, noise_pa: 0.0 };
 
     #[test]
     fn finds_the_delay_and_the_gains_of_the_valves() {
@@ -509,13 +558,14 @@ mod tests {
     }
 
     #[test]
-    fn raises_the_minimum_pulse_past_pulses_that_move_no_air() {
-        // A pick-up time of 8 periods, beyond the delay of 5: pulses of 4 to 7 periods vanish. The
-        // pulses of this open-loop pattern raise the minimum pulse part of the way (the bank then
-        // explains the rest as a shorter delay); never beyond the pick-up time.
+    fn finds_the_pick_up_time_of_a_coil_slower_than_the_delay() {
+        // A pick-up time of 8 periods, beyond the delay of 5: pulses of 4 to 7 periods vanish and
+        // every longer one opens 3 periods late. The minimum pulse rises past the vanishing ones,
+        // the opening lag is found, and the delay stays the closing's.
         let learned = learn(&Truth { delay: 5, gain: [1.0; 2], min_on: 8 }, PRIOR, 300.0, 40_000);
-        assert!((6..=8).contains(&learned.min_on_periods), "{learned:?}");
-        assert_eq!(learned.pick_up_periods, learned.min_on_periods);
+        assert_eq!(learned.delay_periods, 5, "{learned:?}");
+        assert_eq!(learned.opening_lag_periods, 3, "{learned:?}");
+        assert!((8..=9).contains(&learned.min_on_periods), "{learned:?}");
     }
 
     #[test]
