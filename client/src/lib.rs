@@ -12,37 +12,34 @@ pub use softfinger_shared::{
 };
 
 /// Why a client call failed.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ClientError {
     /// No daemon serves that instance.
+    #[error(
+        "no fingerd is running on instance {instance:?} (start one with `fingerd run --instance {instance}`; {detail})"
+    )]
     NoDaemon { instance: String, detail: String },
+    /// A daemon is there, alive to the system, but publishes nothing: stopped (SIGSTOP) or hung.
+    #[error(
+        "fingerd on {instance:?} is not responding (its process is alive but publishes no status: stopped or hung?)"
+    )]
+    NotResponding { instance: String },
     /// The daemon refused a setpoint, with its reason.
+    #[error("refused by fingerd (code {code}): {reason}")]
     Refused { code: u8, reason: String },
     /// No answer in time.
+    #[error("timed out waiting for {0}")]
     Timeout(String),
     /// Bad input to the library (a finger name, an instance name).
+    #[error("{0}")]
     Input(String),
+    /// A file could not be written or read.
+    #[error("{0}")]
+    Io(String),
     /// An iceoryx2 failure.
+    #[error("{0}")]
     Ipc(String),
 }
-
-impl std::fmt::Display for ClientError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::NoDaemon { instance, detail } => {
-                write!(
-                    f,
-                    "no fingerd is running on instance {instance:?} (start one with `fingerd run --instance {instance}`; {detail})"
-                )
-            }
-            Self::Refused { code, reason } => write!(f, "refused by fingerd (code {code}): {reason}"),
-            Self::Timeout(what) => write!(f, "timed out waiting for {what}"),
-            Self::Input(what) | Self::Ipc(what) => f.write_str(what),
-        }
-    }
-}
-
-impl std::error::Error for ClientError {}
 
 fn ipc(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> ClientError + '_ {
     move |e| ClientError::Ipc(format!("{what}: {e:?}"))
@@ -102,6 +99,7 @@ impl Hand {
         let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
         let hand = Self { node, setpoints, replies, status, client_id, sequence: 0, instance: instance.to_owned() };
         hand.wait_alive(Duration::from_millis(800))?;
+        tracing::debug!(instance, client_id = format_args!("{:#x}", hand.client_id), "connected");
         Ok(hand)
     }
 
@@ -119,6 +117,9 @@ impl Hand {
                 }
             }
             std::thread::sleep(Duration::from_millis(5));
+        }
+        if softfinger_shared::live_daemons(self.node.config()) > 0 {
+            return Err(ClientError::NotResponding { instance: self.instance.clone() });
         }
         Err(ClientError::NoDaemon {
             instance: self.instance.clone(),
@@ -236,7 +237,9 @@ impl Hand {
         lease_ms: u32,
     ) -> Result<(), ClientError> {
         let sequence = self.send(finger, kind, value, priority, lease_ms)?;
-        self.verdict(sequence, Duration::from_secs(1))
+        let verdict = self.verdict(sequence, Duration::from_secs(1));
+        tracing::debug!(finger, kind, value, priority, lease_ms, sequence, ?verdict, "command");
+        verdict
     }
 }
 

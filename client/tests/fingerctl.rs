@@ -70,6 +70,38 @@ fn fingerctl_speaks_to_a_running_daemon() {
     let vent = fingerctl(&instance, &["vent", "--all"]);
     assert!(vent.status.success(), "{}", text(&vent.stderr));
 
+    // Bad input is named for what it is, and nothing runs unbounded.
+    let negative = fingerctl(&instance, &["set", "index", "-1"]);
+    assert_eq!(negative.status.code(), Some(3), "a negative angle is a value, refused by the limits");
+    assert!(text(&negative.stderr).contains("-1 deg is outside index's limits"), "{}", text(&negative.stderr));
+    let sine = ["sine", "index", "--bias-deg", "10", "--amp-deg", "5", "--duration-s", "1", "--freq-hz", "1e308"];
+    let fast = fingerctl(&instance, &sine);
+    assert_eq!(fast.status.code(), Some(2));
+    assert!(text(&fast.stderr).contains("--freq-hz must lie in (0, 250] Hz"), "{}", text(&fast.stderr));
+    for args in [
+        &["sine", "index", "--bias-deg", "10", "--amp-deg", "5", "--freq-hz", "1", "--duration-s", "1e308"][..],
+        &["record", "--duration-s", "1e308", "--out", "/nonexistent/never-written.csv"][..],
+        &["step", "index", "10,20", "--dwell-s", "1e10"][..],
+        &["step", "index", "10,20", "--dwell-s", "50000"][..],
+    ] {
+        let long = fingerctl(&instance, args);
+        assert_eq!(long.status.code(), Some(2), "{args:?}");
+        assert!(text(&long.stderr).contains("(24 h)"), "{args:?}: {}", text(&long.stderr));
+    }
+    // A closed pipe ends fingerctl quietly (SIGPIPE), without a panic message.
+    let mut piped = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
+        .args(["--instance", &instance, "status"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(piped.stdout.take());
+    let closed = piped.wait_with_output().unwrap();
+    assert!(!text(&closed.stderr).contains("panicked"), "{}", text(&closed.stderr));
+    // record reports what it received and lost.
+    let counted = fingerctl(&instance, &["record", "--duration-s", "0.2", "--out", csv.to_str().unwrap()]);
+    assert!(text(&counted.stderr).contains(" lost) to "), "{}", text(&counted.stderr));
+
     let nobody = fingerctl(&format!("{instance}x"), &["status"]);
     assert_eq!(nobody.status.code(), Some(1));
     assert!(text(&nobody.stderr).contains("no fingerd is running"));

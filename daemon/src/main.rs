@@ -90,6 +90,7 @@ enum Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    softfinger::logging::init(softfinger::logging::DAEMON_DEFAULT);
     let result = match cli.command.unwrap_or(Command::Run { config: None, instance: None }) {
         Command::Run { config, instance } => run(config.as_deref(), instance),
         Command::Simulate { scenario, config, controller, supply_kpa, seed, out, finger } => {
@@ -249,8 +250,6 @@ fn load_config(path: Option<&Path>) -> Result<Config, Failure> {
 }
 
 fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failure> {
-    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    tracing_subscriber::fmt().with_writer(std::io::stderr).with_target(false).with_ansi(ansi).init();
     let config = load_config(config_path)?;
     let instance = instance
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())

@@ -359,3 +359,24 @@ fn a_leased_handle_keeps_its_finger_while_it_lives_and_releases_it_when_dropped(
     drop(held);
     hold_until(&telemetry, 1, "middle released and vented", |s| s.finger[2].mode == mode::VENTED);
 }
+
+#[test]
+fn a_second_daemon_and_a_stopped_one_are_named_for_what_they_are() {
+    let mut first = Daemon::start("twice");
+    let instance = first.instance.clone();
+    first.connect();
+    let second = Command::new(env!("CARGO_BIN_EXE_fingerd")).args(["run", "--instance", &instance]).output().unwrap();
+    assert!(!second.status.success());
+    let said = String::from_utf8_lossy(&second.stderr);
+    assert!(said.contains(&format!("instance \"{instance}\" already has a running fingerd")), "{said}");
+
+    let pid = Pid::from_raw(first.child.id() as i32);
+    kill(pid, Signal::SIGSTOP).unwrap();
+    let stopped = Hand::connect(&instance).map(|_| ()).unwrap_err();
+    kill(pid, Signal::SIGCONT).unwrap();
+    assert!(matches!(stopped, ClientError::NotResponding { .. }), "{stopped}");
+    assert!(stopped.to_string().contains("is not responding"), "{stopped}");
+    first.connect();
+    let (exit, _, log) = first.terminate();
+    assert!(exit.success(), "{log}");
+}

@@ -313,6 +313,29 @@ pub mod service {
 
     /// The instance a daemon or client uses when none is named.
     pub const DEFAULT_INSTANCE: &str = "softfinger";
+    /// The name of the daemon's iceoryx2 node: clients tell a live daemon from a dead one's
+    /// leftovers by it.
+    pub const DAEMON_NODE: &str = "fingerd";
+}
+
+/// How many processes of an instance hold a live iceoryx2 node named `service::DAEMON_NODE`,
+/// besides the calling process.
+pub fn live_daemons(config: &iceoryx2::config::Config) -> usize {
+    use iceoryx2::node::NodeView;
+    use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
+    let mut live = 0;
+    let me = std::process::id() as i64;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Alive(view) = state
+            && let Some(details) = view.details()
+            && details.name().as_str() == service::DAEMON_NODE
+            && i64::from(details.process_id().value()) != me
+        {
+            live += 1;
+        }
+        CallbackProgression::Continue
+    });
+    live
 }
 
 /// The iceoryx2 configuration of an instance: every service of one daemon, and of the clients that

@@ -49,15 +49,20 @@ fn remove_stale_resources(config: &iceoryx2::config::Config) {
 /// Creates the services of `instance` with the daemon's QoS, after removing what dead processes of
 /// the instance left. A service that outlived its daemon because a client still holds it is opened
 /// again with the same QoS (only the daemon ever creates them, so the QoS always agree).
-pub fn create(instance: &str) -> Result<Ports, String> {
-    let config = iceoryx_config(instance)?;
+pub fn create(instance: &str) -> Result<Ports, CommsError> {
+    let config = iceoryx_config(instance).map_err(CommsError::Instance)?;
     remove_stale_resources(&config);
+    if softfinger_shared::live_daemons(&config) > 0 {
+        return Err(CommsError::AlreadyRunning { instance: instance.to_owned() });
+    }
+    let node_name = NodeName::new(service::DAEMON_NODE).map_err(|e| failure("node name", instance, e))?;
     let node = NodeBuilder::new()
+        .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .config(&config)
         .create::<ipc::Service>()
-        .map_err(|e| format!("iceoryx2 node for instance {instance:?}: {e:?}"))?;
-    let name = |s: &str| ServiceName::new(s).map_err(|e| format!("service name {s}: {e:?}"));
+        .map_err(|e| failure("node", instance, e))?;
+    let name = |s: &'static str| ServiceName::new(s).map_err(|e| failure(s, instance, e));
     let setpoint_service = node
         .service_builder(&name(service::SETPOINT)?)
         .publish_subscribe::<Setpoint>()
@@ -125,8 +130,24 @@ pub fn create(instance: &str) -> Result<Ports, String> {
     })
 }
 
-fn failure(service: &str, instance: &str, error: impl std::fmt::Debug) -> String {
-    format!("service {service} of instance {instance:?}: {error:?}")
+/// Why the daemon's services could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum CommsError {
+    #[error("instance {instance:?} already has a running fingerd")]
+    AlreadyRunning { instance: String },
+    #[error("{0}")]
+    Instance(String),
+    #[error("iceoryx2 {what} of instance {instance:?}: {source}")]
+    Iceoryx {
+        what: &'static str,
+        instance: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+fn failure(what: &'static str, instance: &str, error: impl std::error::Error + Send + Sync + 'static) -> CommsError {
+    CommsError::Iceoryx { what, instance: instance.to_owned(), source: Box::new(error) }
 }
 
 /// What the status reports that does not change while the daemon runs.

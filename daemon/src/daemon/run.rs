@@ -68,7 +68,7 @@ fn serve<B: Backend + Send + 'static>(
         .collect();
     let (hand, mut loop_ports) =
         HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
-    let ports = comms::create(instance)?;
+    let ports = comms::create(instance).map_err(|e| e.to_string())?;
 
     let (stop, mut stats_in, mut stats_out) = loop_channels();
     let settings =

@@ -28,6 +28,7 @@ enum Command {
     /// Hold FINGER at ANGLE_DEG (it stays there after the command exits).
     Set {
         finger: String,
+        #[arg(allow_negative_numbers = true)]
         angle_deg: f64,
         #[arg(long, default_value_t = 1)]
         priority: u8,
@@ -36,6 +37,7 @@ enum Command {
     /// command exits).
     HoldPressure {
         finger: String,
+        #[arg(allow_negative_numbers = true)]
         pressure_kpa: f64,
         #[arg(long, default_value_t = 1)]
         priority: u8,
@@ -137,6 +139,18 @@ fn positive(name: &str, value: f64) -> Result<(), ClientError> {
     }
 }
 
+/// The longest any command runs: a day.
+pub(crate) const MAX_DURATION_S: f64 = 86_400.0;
+
+/// A duration in seconds: finite, positive and at most a day.
+pub(crate) fn duration(name: &str, seconds: f64) -> Result<(), ClientError> {
+    positive(name, seconds)?;
+    if seconds > MAX_DURATION_S {
+        return Err(ClientError::Input(format!("{name} must be at most {MAX_DURATION_S} s (24 h), got {seconds:?} s")));
+    }
+    Ok(())
+}
+
 /// Streams `angle(t)` for `duration_s`, then releases the finger.
 fn stream(
     hand: &mut Hand,
@@ -163,7 +177,13 @@ fn stream(
 }
 
 fn main() -> ExitCode {
+    // A closed pipe (`fingerctl status | head -1`) ends the process quietly, as it does any Unix
+    // tool, instead of failing a write.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    let _ =
+        unsafe { nix::sys::signal::signal(nix::sys::signal::Signal::SIGPIPE, nix::sys::signal::SigHandler::SigDfl) };
     let cli = Cli::parse();
+    softfinger::logging::init(softfinger::logging::CLIENT_DEFAULT);
     let instance = cli
         .instance
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
@@ -215,18 +235,30 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             calibrate_angle::run(&hand, instance, &finger, &pressures_kpa, angles_deg.as_deref(), settle_s, priority)
         }
         Command::Step { finger, angles_deg, dwell_s, lease } => {
-            positive("--dwell-s", dwell_s)?;
+            duration("--dwell-s", dwell_s)?;
             if angles_deg.is_empty() {
                 return Err(ClientError::Input("give at least one angle".into()));
             }
             let total = dwell_s * angles_deg.len() as f64;
+            if total > MAX_DURATION_S {
+                return Err(ClientError::Input(format!(
+                    "{} angles of --dwell-s {dwell_s} make {total} s, more than {MAX_DURATION_S} s (24 h)",
+                    angles_deg.len()
+                )));
+            }
             stream(&mut hand, &finger, &lease, total, |t| {
                 angles_deg[((t / dwell_s) as usize).min(angles_deg.len() - 1)]
             })
         }
         Command::Sine { finger, bias_deg, amp_deg, freq_hz, duration_s, lease } => {
-            positive("--duration-s", duration_s)?;
-            positive("--freq-hz", freq_hz)?;
+            duration("--duration-s", duration_s)?;
+            lease.check()?;
+            let nyquist_hz = lease.stream_hz / 2.0;
+            if !(freq_hz.is_finite() && freq_hz > 0.0 && freq_hz <= nyquist_hz) {
+                return Err(ClientError::Input(format!(
+                    "--freq-hz must lie in (0, {nyquist_hz}] Hz (half of --stream-hz), got {freq_hz:?}"
+                )));
+            }
             if !(bias_deg.is_finite() && amp_deg.is_finite()) {
                 return Err(ClientError::Input("--bias-deg and --amp-deg must be finite".into()));
             }
@@ -235,7 +267,7 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             })
         }
         Command::Record { duration_s, out } => {
-            positive("--duration-s", duration_s)?;
+            duration("--duration-s", duration_s)?;
             record(&hand, duration_s, &out)
         }
         Command::Monitor { rate_hz } => {
@@ -269,48 +301,109 @@ pub(crate) fn receive(
 }
 
 fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), ClientError> {
-    use std::io::Write;
     let (telemetry, names) = telemetry_and_names(hand)?;
-    let file = std::fs::File::create(out).map_err(|e| ClientError::Input(format!("{}: {e}", out.display())))?;
-    let mut csv = std::io::BufWriter::new(file);
-    let io = |e: std::io::Error| ClientError::Ipc(format!("{}: {e}", out.display()));
-    writeln!(csv, "{RECORD_HEADER}").map_err(io)?;
-    let start = Instant::now();
+    let io = |e: csv::Error| ClientError::Io(format!("{}: {e}", out.display()));
+    let mut writer = csv::Writer::from_path(out).map_err(io)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(duration_s);
     let mut t0 = None;
     let mut rows = 0u64;
-    while start.elapsed().as_secs_f64() < duration_s {
+    let mut cycles = CycleCount::default();
+    'recording: while Instant::now() < deadline {
         while let Some(sample) = receive(&telemetry)? {
+            if Instant::now() >= deadline {
+                break 'recording;
+            }
+            cycles.saw(sample.cycle);
             let t0 = *t0.get_or_insert(sample.t_ns);
             let t_s = sample.t_ns.saturating_sub(t0) as f64 * 1e-9;
             for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count)).enumerate() {
-                let name = names.get(i).map_or("?", String::as_str);
-                writeln!(
-                    csv,
-                    "{name},{t_s},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                    f.setpoint_deg,
-                    f.theta_est_deg,
-                    f.p_ref_kpa,
-                    f.p_meas_kpa,
-                    f.k1,
-                    f.k2,
-                    f.plan_deg,
-                    f.z1_kpa,
-                    f.z2_kpa_per_s,
-                    f.e_hat_kpa_per_s,
-                    f.mode,
-                    f.faults,
-                    sample.cycle,
-                    f.theta_true_deg
-                )
-                .map_err(io)?;
+                writer
+                    .serialize(RecordRow {
+                        finger: names.get(i).map_or("?", String::as_str),
+                        t_s,
+                        theta_ref_deg: f.setpoint_deg,
+                        theta_est_deg: f.theta_est_deg,
+                        p_ref_kpa: f.p_ref_kpa,
+                        p_meas_kpa: f.p_meas_kpa,
+                        k1: f.k1,
+                        k2: f.k2,
+                        theta_plan_deg: f.plan_deg,
+                        z1_kpa: f.z1_kpa,
+                        z2_kpa_per_s: f.z2_kpa_per_s,
+                        e_hat_kpa_per_s: f.e_hat_kpa_per_s,
+                        mode: f.mode,
+                        faults: f.faults,
+                        cycle: sample.cycle,
+                        theta_true_deg: f.theta_true_deg,
+                    })
+                    .map_err(io)?;
                 rows += 1;
             }
         }
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(Duration::from_millis(2).min(deadline.saturating_duration_since(Instant::now())));
     }
-    csv.flush().map_err(io)?;
-    eprintln!("fingerctl: wrote {rows} rows to {}", out.display());
+    if rows == 0 {
+        // Even an empty recording says what its columns are.
+        writer.write_record(RECORD_HEADER.split(',')).map_err(io)?;
+    }
+    writer.flush().map_err(|e| ClientError::Io(format!("{}: {e}", out.display())))?;
+    eprintln!(
+        "fingerctl: wrote {rows} rows ({} samples, {} lost) to {}",
+        cycles.received,
+        cycles.lost(),
+        out.display()
+    );
     Ok(())
+}
+
+/// One row of `record`'s CSV; the field names are its header (`RECORD_HEADER`).
+#[derive(serde::Serialize)]
+struct RecordRow<'a> {
+    finger: &'a str,
+    t_s: f64,
+    theta_ref_deg: f64,
+    theta_est_deg: f64,
+    p_ref_kpa: f64,
+    p_meas_kpa: f64,
+    k1: u8,
+    k2: u8,
+    theta_plan_deg: f64,
+    z1_kpa: f64,
+    z2_kpa_per_s: f64,
+    e_hat_kpa_per_s: f64,
+    mode: u8,
+    faults: u32,
+    cycle: u64,
+    theta_true_deg: f64,
+}
+
+/// The telemetry samples received and, from the gaps in their cycle numbers, those lost: samples
+/// come every `decimation` cycles, the smallest gap seen.
+#[derive(Default)]
+struct CycleCount {
+    received: u64,
+    first: Option<u64>,
+    last: u64,
+    stride: Option<u64>,
+}
+
+impl CycleCount {
+    fn saw(&mut self, cycle: u64) {
+        if self.first.is_some() && cycle > self.last {
+            let gap = cycle - self.last;
+            self.stride = Some(self.stride.map_or(gap, |s| s.min(gap)));
+        }
+        self.first.get_or_insert(cycle);
+        self.last = self.last.max(cycle);
+        self.received += 1;
+    }
+
+    fn lost(&self) -> u64 {
+        match (self.first, self.stride) {
+            (Some(first), Some(stride)) => ((self.last - first) / stride + 1).saturating_sub(self.received),
+            _ => 0,
+        }
+    }
 }
 
 fn monitor(hand: &Hand, rate_hz: f64) -> Result<(), ClientError> {
