@@ -14,6 +14,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod hw;
+pub mod interface;
 pub mod logging;
 pub mod model;
 pub mod rt;

@@ -380,3 +380,40 @@ fn a_second_daemon_and_a_stopped_one_are_named_for_what_they_are() {
     let (exit, _, log) = first.terminate();
     assert!(exit.success(), "{log}");
 }
+
+#[test]
+fn under_systemd_the_daemon_says_ready_and_pings_the_watchdog_while_its_loop_cycles() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notify.sock");
+    let socket = std::os::unix::net::UnixDatagram::bind(&path).unwrap();
+    socket.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let instance = format!("t{}_notify", std::process::id());
+    // As systemd does: the watchdog's interval, and the pid it is meant for (the shell's, which
+    // exec hands to fingerd).
+    let child = Command::new("sh")
+        .args(["-c", "WATCHDOG_PID=$$ exec \"$0\" run --instance \"$1\"", env!("CARGO_BIN_EXE_fingerd"), &instance])
+        .env("NOTIFY_SOCKET", &path)
+        .env("WATCHDOG_USEC", "200000")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut daemon = Daemon { child, instance };
+    let mut messages = Vec::new();
+    let mut buffer = [0u8; 256];
+    while messages.iter().filter(|m: &&String| m.contains("WATCHDOG=1")).count() < 3 {
+        let n = socket.recv(&mut buffer).expect("a message from fingerd within 10 s");
+        messages.push(String::from_utf8_lossy(&buffer[..n]).into_owned());
+    }
+    assert!(messages[0].contains("READY=1"), "{messages:?}");
+    let (exit, _, log) = daemon.terminate();
+    assert!(exit.success(), "{log}");
+    let mut stopping = false;
+    while let Ok(n) = socket.recv(&mut buffer) {
+        stopping |= String::from_utf8_lossy(&buffer[..n]).contains("STOPPING=1");
+        if stopping {
+            break;
+        }
+    }
+    assert!(stopping, "STOPPING=1 at SIGTERM");
+}

@@ -3,8 +3,8 @@
 
 use proptest::prelude::*;
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
-use softfinger::control::valve_command::ValveCommand;
-use softfinger::hw::{PressureInputs, ValveBank};
+use softfinger::interface::ValveCommand;
+use softfinger::interface::{PressureInputs, ValveBank};
 use softfinger::model::angle_map::AngleMap;
 use softfinger::model::leak::Leaks;
 use softfinger::sim::plant::{FingerPlant, SimHand};

@@ -172,9 +172,12 @@ pub mod fault {
     pub const SENSOR_STALE: u32 = 1 << 6;
     /// or the zero taken at start, vented, was too far from 0.
     pub const SENSOR_BAD_ZERO: u32 = 1 << 7;
+    /// The loop stopped cycling for `loop.stall_ms`: the supervisor set the valves to their
+    /// shutdown values from its own thread. Latched on every finger until cleared.
+    pub const LOOP_STALLED: u32 = 1 << 8;
 
     /// Each bit and its name, for logs and tools.
-    pub const NAMES: [(u32, &str); 8] = [
+    pub const NAMES: [(u32, &str); 9] = [
         (SENSOR_INVALID, "sensor invalid"),
         (OVER_PRESSURE, "over pressure"),
         (LEASE_EXPIRED, "lease expired"),
@@ -183,6 +186,7 @@ pub mod fault {
         (SENSOR_STUCK, "sensor stuck"),
         (SENSOR_STALE, "no new conversion"),
         (SENSOR_BAD_ZERO, "bad zero at start"),
+        (LOOP_STALLED, "loop stalled"),
     ];
 
     /// The names of the bits set in `flags`, joined by ", ".

@@ -14,8 +14,8 @@ pub mod procedure;
 use serde::Serialize;
 
 use crate::config::{Config, FingerConfig};
-use crate::control::valve_command::ValveCommand;
-use crate::hw::{PressureInputs, ValveBank};
+use crate::interface::ValveCommand;
+use crate::interface::{PressureInputs, ValveBank};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
 use analysis::FlowFit;
 use procedure::{Experiment, Record, Step, Valve};
@@ -107,7 +107,7 @@ pub fn run<B: ValveBank + PressureInputs>(
     let mut experiment = Experiment::new(steps, ceiling_pa, period_s);
     let mut measured = vec![0.0; fingers];
     let mut commands = vec![ValveCommand::Vent; fingers];
-    let hardware = |e: crate::hw::HardwareError| CommissionError::Hardware(e.to_string());
+    let hardware = |e: crate::interface::HardwareError| CommissionError::Hardware(e.to_string());
     let outcome = loop {
         if let Err(e) = hand.read(&mut measured) {
             break Err(hardware(e));

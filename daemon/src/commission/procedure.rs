@@ -3,7 +3,7 @@
 //! measurement and command recorded with the step it belongs to. It starts vented, ends vented,
 //! and never lets the pressure pass its ceiling: a reading above it vents the finger and stops.
 
-use crate::control::valve_command::ValveCommand;
+use crate::interface::ValveCommand;
 
 /// One valve of the pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -16,7 +16,7 @@ use crate::sim::plant::{FingerPlant, FingerPlantParams, SimHand};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
 
 /// Which pressure law runs a finger.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     /// Adaptive sliding mode with an extended state observer.

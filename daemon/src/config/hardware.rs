@@ -441,8 +441,8 @@ mod tests {
             ),
             ("divider = 0.667\n", "divider = 0.8\n", "finger[0].sensor.divider", "full scale"),
             (
-                "range_kpa = 1000.0\n",
-                "range_kpa = 200.0\n",
+                "channel = 0\n",
+                "channel = 0\nrange_kpa = 200.0\n",
                 "finger[0].sensor.range_kpa",
                 "below limits.max_pressure_kpa",
             ),

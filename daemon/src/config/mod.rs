@@ -2,8 +2,10 @@
 //! unknown keys refused, and validation that names the offending key and its line.
 
 mod build;
+mod finger_defaults;
 mod hardware;
 mod plant;
+pub mod schema;
 mod validate;
 
 use serde::Deserialize;
@@ -11,8 +13,10 @@ use serde::Deserialize;
 use crate::control::input_shaper::ShaperKind;
 use crate::rt::hand_loop::SafeAction;
 use crate::toml_input::{InputError, Source, read_file};
+use schema::{Range, config_table};
 
 pub use build::ControllerKind;
+pub use finger_defaults::FingerDefaults;
 pub use hardware::{AdcConfig, AdcKind, BackendKind, HardwareConfig, SensorConfig, ShutdownValves, ValvesConfig};
 pub use plant::{PlantConfig, PlantOverrides};
 
@@ -32,39 +36,41 @@ pub struct Config {
     pub plant: PlantConfig,
     #[serde(default)]
     pub hardware: HardwareConfig,
+    /// What every `[[finger]]` takes where it says nothing (already merged into `fingers`).
+    #[serde(default)]
+    pub finger_defaults: FingerDefaults,
     #[serde(default, rename = "finger")]
     pub fingers: Vec<FingerConfig>,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct LoopConfig {
-    pub rate_hz: f64,
-    /// SCHED_FIFO priority of the loop thread.
-    pub priority: u8,
-    /// A CPU to pin the loop thread to.
-    pub cpu: Option<usize>,
-    /// Refuse to run when SCHED_FIFO or mlockall is refused (else warn and run on).
-    pub require_real_time: bool,
-    /// Publish telemetry every this many cycles.
-    pub telemetry_decimation: u32,
-}
-
-impl Default for LoopConfig {
-    fn default() -> Self {
-        Self { rate_hz: 5000.0, priority: 80, cpu: None, require_real_time: false, telemetry_decimation: 1 }
+config_table! {
+    /// `[loop]`: the control loop's rate, scheduling and telemetry.
+    pub struct LoopConfig {
+        /// Control loop rate, Hz.
+        rate_hz: f64 = 5000.0, Range::Within(100.0, 50_000.0);
+        /// SCHED_FIFO priority of the loop thread.
+        priority: u8 = 80, Range::Within(1.0, 99.0);
+        /// A CPU to pin the loop thread to.
+        cpu: Option<usize> = None, Range::Within(0.0, 1023.0);
+        /// Refuse to run when SCHED_FIFO or mlockall is refused; otherwise `fingerd run` warns with
+        /// the errno text and runs on.
+        require_real_time: bool = false, Range::Any;
+        /// Publish telemetry every this many loop cycles.
+        telemetry_decimation: u32 = 1, Range::Within(1.0, 100_000.0);
+        /// A loop that has not cycled for this long has stalled, ms (at least 4 periods): a
+        /// supervising thread sets the valves to their shutdown values and faults every finger
+        /// (`loop stalled`) until cleared. Long enough for the worst wake-up latency of the
+        /// machine (README, "The daemon's timing").
+        stall_ms: f64 = 100.0, Range::Within(1.0, 10_000.0);
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct SupplyConfig {
-    pub pressure_kpa: f64,
-}
-
-impl Default for SupplyConfig {
-    fn default() -> Self {
-        Self { pressure_kpa: 380.0 }
+config_table! {
+    /// `[supply]`: the air the valves are fed.
+    pub struct SupplyConfig {
+        /// Supply pressure after the regulator, kPa gauge; the controller's valve model and the
+        /// simulated plant both use it.
+        pressure_kpa: f64 = 380.0, Range::Within(10.0, 1000.0);
     }
 }
 
@@ -93,121 +99,126 @@ pub struct FingerConfig {
     pub plant: PlantOverrides,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct CalibrationConfig {
-    pub mu1: f64,
-    pub mu2: f64,
-    pub dead_zone_mpa: f64,
-}
-
-impl Default for CalibrationConfig {
-    fn default() -> Self {
-        Self { mu1: 1176.96, mu2: 1.61, dead_zone_mpa: 0.05 }
+config_table! {
+    /// `[finger.calibration]`: the angle map θ = μ1·p² + μ2·p.
+    pub struct CalibrationConfig {
+        /// μ1, deg/MPa² (the paper's fit).
+        mu1: f64 = 1176.96, Range::Within(0.0, 100_000.0);
+        /// μ2, deg/MPa.
+        mu2: f64 = 1.61, Range::Within(-10_000.0, 10_000.0);
+        /// Below this pressure the map is the straight line from the origin to θ(p_dz) (the paper
+        /// sets θ = 0 there; a line keeps the map continuous and invertible, so a small setpoint
+        /// asks for a small pressure), MPa. The map must increase at the dead zone, and the dead
+        /// zone lie below `limits.max_pressure_kpa`.
+        dead_zone_mpa: f64 = 0.05, Range::Within(0.0, 1.0);
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct LimitsConfig {
-    pub min_angle_deg: f64,
-    pub max_angle_deg: f64,
-    pub max_pressure_kpa: f64,
-}
-
-impl Default for LimitsConfig {
-    fn default() -> Self {
-        Self { min_angle_deg: 0.0, max_angle_deg: 90.0, max_pressure_kpa: 300.0 }
+config_table! {
+    /// `[finger.limits]`: what setpoints and pressures a finger accepts.
+    pub struct LimitsConfig {
+        /// Smallest setpoint accepted, deg.
+        min_angle_deg: f64 = 0.0, Range::Within(0.0, 360.0);
+        /// Largest setpoint accepted, deg; at least `min_angle_deg`, and reachable below
+        /// `max_pressure_kpa` and the supply.
+        max_angle_deg: f64 = 90.0, Range::Within(0.0, 360.0);
+        /// Pressure limit, kPa gauge: a measurement above it vents the finger whatever the
+        /// controller says, and the reference never exceeds it.
+        max_pressure_kpa: f64 = 300.0, Range::AboveZero(1000.0);
     }
 }
 
-/// The controller's model of the finger's valves, chamber and bending.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct ModelConfig {
-    pub valve_conductance: f64,
-    pub valve_critical_ratio: f64,
-    /// K2's own conductance and critical ratio, where they differ from K1's.
-    pub vent_valve_conductance: Option<f64>,
-    pub vent_valve_critical_ratio: Option<f64>,
-    pub valve_delay_ms: f64,
-    pub valve_min_on_ms: f64,
-    pub volume_ml: f64,
-    pub polytropic_k: f64,
-    pub gas_temperature_k: f64,
-    pub natural_hz: f64,
-    pub damping: f64,
-}
-
-impl Default for ModelConfig {
-    fn default() -> Self {
-        Self {
-            valve_conductance: 1e-10,
-            valve_critical_ratio: 0.3,
-            vent_valve_conductance: None,
-            vent_valve_critical_ratio: None,
-            valve_delay_ms: 1.0,
-            valve_min_on_ms: 1.0,
-            volume_ml: 3.98,
-            polytropic_k: 1.4,
-            gas_temperature_k: 297.0,
-            natural_hz: 12.0,
-            damping: 0.4,
-        }
+config_table! {
+    /// `[finger.model]`: what the controller knows of its finger (defaults equal the default
+    /// plant).
+    pub struct ModelConfig {
+        /// C of the valves (K1, and K2 unless set below), m³/(s·Pa).
+        valve_conductance: f64 = 1e-10, Range::Within(1e-13, 1e-7);
+        /// b of the valves (K1, and K2 unless set below).
+        valve_critical_ratio: f64 = 0.3, Range::Within(0.0, 0.99);
+        /// K2's own C, where it differs (`fingerd commission` sets it); absent: `valve_conductance`.
+        vent_valve_conductance: Option<f64> = None, Range::Within(1e-13, 1e-7);
+        /// K2's own b; absent: `valve_critical_ratio`.
+        vent_valve_critical_ratio: Option<f64> = None, Range::Within(0.0, 0.99);
+        /// Valve delay the controller compensates, ms (at most 64 control periods); learned online
+        /// from there.
+        valve_delay_ms: f64 = 1.0, Range::Within(0.0, 100.0);
+        /// Shortest pulse the controller commands, ms; one longer than the delay is taken for the
+        /// coil's pick-up time (it delays the opening too); raised online past pulses that move no
+        /// air.
+        valve_min_on_ms: f64 = 1.0, Range::Within(0.0, 1000.0);
+        /// Chamber plus dead volume at rest V0, mL: b̂ = k·R·T/V0.
+        volume_ml: f64 = 3.98, Range::Within(0.01, 10_000.0);
+        /// k of b̂.
+        polytropic_k: f64 = 1.4, Range::Within(1.0, 1.67);
+        /// T of b̂ and of the valve model, K.
+        gas_temperature_k: f64 = 297.0, Range::Within(200.0, 400.0);
+        /// The finger's bending natural frequency, Hz (reference shaping).
+        natural_hz: f64 = 12.0, Range::Within(0.1, 1000.0);
+        /// The finger's bending damping ratio (reference shaping).
+        damping: f64 = 0.4, Range::Within(0.01, 10.0);
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct ControllerConfig {
-    pub law: ControllerKind,
-    pub observer_bandwidth_rad_s: f64,
-    pub beta1: f64,
-    pub beta2: f64,
-    pub sliding_gain_per_s: f64,
-    pub adaptation_gain: f64,
-    pub adaptation_leakage_per_s: f64,
-    pub robust_gain_max_kpa_per_s: f64,
-    pub hold_band_pulses: f64,
-    pub close_periods: f64,
-    pub reverse_rest_ms: f64,
-    pub flow_margin: f64,
-    pub shaper: ShaperKind,
-    pub shaper_frequency_ratio: f64,
-    pub pulse_gap_ms: f64,
-    pub max_openings_per_s: f64,
-    pub opening_burst: f64,
-    pub noise_band_sigmas: f64,
-    pub learn_valves: bool,
-    pub max_learned_min_on_ms: f64,
-    pub hysteresis_band_kpa: f64,
-}
-
-impl Default for ControllerConfig {
-    fn default() -> Self {
-        Self {
-            law: ControllerKind::AsmcEso,
-            observer_bandwidth_rad_s: 300.0,
-            beta1: 2.0,
-            beta2: 1.0,
-            sliding_gain_per_s: 2000.0,
-            adaptation_gain: 1e3,
-            adaptation_leakage_per_s: 2.0,
-            robust_gain_max_kpa_per_s: 85.0,
-            hold_band_pulses: 0.3,
-            close_periods: 1.0,
-            reverse_rest_ms: 2.0,
-            flow_margin: 0.85,
-            shaper: ShaperKind::Zvd,
-            shaper_frequency_ratio: 0.9,
-            pulse_gap_ms: 10.0,
-            max_openings_per_s: 70.0,
-            opening_burst: 40.0,
-            noise_band_sigmas: 3.0,
-            learn_valves: true,
-            max_learned_min_on_ms: 5.0,
-            hysteresis_band_kpa: 1.0,
-        }
+config_table! {
+    /// `[finger.controller]`: the pressure law and how its commands become valve pulses.
+    pub struct ControllerConfig {
+        /// `"asmc-eso"` or `"hysteresis"` (the baseline); `fingerd simulate --controller`
+        /// overrides it.
+        law: ControllerKind = ControllerKind::AsmcEso, Range::Any;
+        /// ESO bandwidth ω0, rad/s, at most π·rate_hz/2 (forward Euler needs ω0·h < 2).
+        observer_bandwidth_rad_s: f64 = 300.0, Range::Within(1.0, 100_000.0);
+        /// ESO gain d1 = β1·ω0 (2 with β2 = 1: both poles at −ω0).
+        beta1: f64 = 2.0, Range::AboveZero(100.0);
+        /// ESO gain d2 = β2·ω0².
+        beta2: f64 = 1.0, Range::AboveZero(100.0);
+        /// K of the sliding-mode law, 1/s.
+        sliding_gain_per_s: f64 = 2000.0, Range::AboveZero(1e6);
+        /// γ of Ê̇ = γ·\|s\| − σ·Ê, 1/s².
+        adaptation_gain: f64 = 1e3, Range::Within(0.0, 1e9);
+        /// σ, 1/s.
+        adaptation_leakage_per_s: f64 = 2.0, Range::Within(0.0, 1e6);
+        /// Upper bound of Ê, kPa/s (about 5 % of the fastest pressure rate).
+        robust_gain_max_kpa_per_s: f64 = 85.0, Range::Within(0.0, 1e6);
+        /// A closed valve opens when the law's demand is worth more than this fraction of the
+        /// larger of the two valves' minimum-pulse pressure steps (or `noise_band_sigmas` of the
+        /// estimate's noise, if more). Below 0.5 the loop may dither K1/K2 around the reference,
+        /// which the finger averages out: finer hold, more openings.
+        hold_band_pulses: f64 = 0.3, Range::Within(0.0, 10.0);
+        /// An open valve closes when the demand left is worth less than this many control periods
+        /// of its own flow.
+        close_periods: f64 = 1.0, Range::Within(0.0, 100.0);
+        /// For this long after a valve closes, opening the other valve needs a demand worth half a
+        /// pulse: it paces the dither (fewer openings, and the finger sees a smoother pressure), ms.
+        reverse_rest_ms: f64 = 2.0, Range::Within(0.0, 1000.0);
+        /// Fraction of the valves' flow (the ISO model at the reference pressure, times the flow
+        /// learned online) that a planned step may use.
+        flow_margin: f64 = 0.85, Range::Within(0.05, 1.0);
+        /// Input shaper for steps: `"zv"` (fastest; needs the finger's ωn and ζ to a few %) or
+        /// `"zvd"` (one damped period long; tolerates ±20 % in ωn and ±30 % in ζ).
+        shaper: ShaperKind = ShaperKind::Zvd, Range::Any;
+        /// The shaper is designed for this fraction of `model.natural_hz`: a finger slower than its
+        /// model overshoots more than a faster one, so ZVD's tolerance is centred a little low.
+        shaper_frequency_ratio: f64 = 0.9, Range::Within(0.5, 1.5);
+        /// While the reference moves (or a leak drains the chamber), pulses aim at the reference
+        /// half this ahead, so that they come about this far apart and straddle it, ms.
+        pulse_gap_ms: f64 = 10.0, Range::Within(0.0, 100.0);
+        /// Valve life: each valve opens at most `opening_burst` + this × T times in any stretch of
+        /// T seconds (safety overrides excepted).
+        max_openings_per_s: f64 = 70.0, Range::Within(1.0, 10_000.0);
+        /// The openings a valve may make at once on top of that rate.
+        opening_burst: f64 = 40.0, Range::Within(1.0, 1000.0);
+        /// The hold band is at least this many standard deviations of the pressure estimate's
+        /// noise (the sensor's noise, measured online while the valves rest, through the observer).
+        noise_band_sigmas: f64 = 3.0, Range::Within(0.0, 20.0);
+        /// Learn the valves' delay and flow (true over model, K1 and K2), the coil's opening lag
+        /// and pick-up time and the sensor's noise online, from the model's values; false keeps
+        /// the model.
+        learn_valves: bool = true, Range::Any;
+        /// The longest minimum pulse learning may arrive at, ms (at least `model.valve_min_on_ms`).
+        max_learned_min_on_ms: f64 = 5.0, Range::Within(0.0, 100.0);
+        /// Half-width of the baseline's hold band, kPa.
+        hysteresis_band_kpa: f64 = 1.0, Range::AboveZero(1000.0);
     }
 }
 
@@ -215,8 +226,24 @@ impl Config {
     /// Parses and validates a configuration; `source_name` names it in errors (a file path).
     pub fn parse(text: &str, source_name: &str) -> Result<Self, InputError> {
         let source = Source::new(text, source_name);
-        let config: Config = source.parse()?;
-        config.validate().map_err(|(key, message)| source.error_at(key, message))?;
+        // Every table is checked where it is written first, so that errors carry their line.
+        let mut config: Config = source.parse()?;
+        if config.finger_defaults != FingerDefaults::default() {
+            config = finger_defaults::merged(&source)?;
+        }
+        config.validate().map_err(|(key, message)| {
+            // A key a finger inherits is reported on the line of `[finger_defaults]` that sets it.
+            match key.split_once("].").filter(|_| key.starts_with("finger[")) {
+                Some((finger, rest)) if source.error_at(key.clone(), String::new()).line.is_none() => {
+                    let inherited = format!("finger_defaults.{rest}");
+                    match source.error_at(inherited.clone(), String::new()).line {
+                        Some(_) => source.error_at(inherited, format!("{message} (for {finger}])")),
+                        None => source.error_at(key, message),
+                    }
+                }
+                _ => source.error_at(key, message),
+            }
+        })?;
         Ok(config)
     }
 

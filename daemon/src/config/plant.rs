@@ -6,6 +6,7 @@
 use serde::Deserialize;
 
 use super::CalibrationConfig;
+use super::schema::{Range, config_table};
 use super::validate::{Failure, within};
 use crate::model::angle_map::AngleMap;
 use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
@@ -15,20 +16,14 @@ use crate::model::valve_flow::{IsoValve, ValvePair};
 use crate::sim::plant::FingerPlantParams;
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
 
-/// Declares the plant's keys once: `PlantConfig` (every key, with its default), `PlantOverrides`
-/// (every key optional) and the merge of the two.
+/// Declares the plant's keys once (`config_table!`): `PlantConfig` (every key, with its default and
+/// range), `PlantOverrides` (every key optional) and the merge of the two.
 macro_rules! plant_keys {
-    ($($(#[$doc:meta])* $key:ident: $ty:ty = $default:expr,)*) => {
-        /// The physics of the simulated rig (the simulated backend only).
-        #[derive(Debug, Clone, Deserialize, PartialEq)]
-        #[serde(deny_unknown_fields, default)]
-        pub struct PlantConfig {
-            $($(#[$doc])* pub $key: $ty,)*
-        }
-
-        impl Default for PlantConfig {
-            fn default() -> Self {
-                Self { $($key: $default,)* }
+    ($($(#[doc = $doc:literal])* $key:ident: $ty:ty = $default:expr, $range:expr;)*) => {
+        config_table! {
+            /// `[plant]`: the physics of the simulated rig (the simulated backend only).
+            pub struct PlantConfig {
+                $($(#[doc = $doc])* $key: $ty = $default, $range;)*
             }
         }
 
@@ -55,36 +50,51 @@ macro_rules! plant_keys {
     };
 }
 
+// Bounds wide enough for any rig, narrow enough that the integration stays meaningful.
 plant_keys! {
-    /// Integration step, µs.
-    step_us: f64 = 20.0,
+    /// Integration step of the plant, µs (at most one control period).
+    step_us: f64 = 20.0, Range::Within(0.1, 10_000.0);
     /// ISO 6358 sonic conductance C of K1 and K2, m³/(s·Pa).
-    valve_conductance: f64 = 1e-10,
+    valve_conductance: f64 = 1e-10, Range::Within(1e-13, 1e-7);
     /// ISO 6358 critical pressure ratio b.
-    valve_critical_ratio: f64 = 0.3,
-    /// Valve response delay, ms.
-    valve_delay_ms: f64 = 1.0,
-    /// Minimum useful pulse, ms.
-    valve_min_on_ms: f64 = 1.0,
+    valve_critical_ratio: f64 = 0.3, Range::Within(0.0, 0.99);
+    /// Valve response delay (both edges), ms.
+    valve_delay_ms: f64 = 1.0, Range::Within(0.0, 100.0);
+    /// Minimum useful pulse (the coil's pick-up time): a shorter pulse does not open the valve;
+    /// when longer than the delay it also delays the opening (a pulse of T then lets air through
+    /// for T − (T_min − delay)), ms.
+    valve_min_on_ms: f64 = 1.0, Range::Within(0.0, 100.0);
     /// Tubing, fittings and sensor port, mL.
-    dead_volume_ml: f64 = 2.0,
-    chamber_length_mm: f64 = 70.0,
-    chamber_diameter_mm: f64 = 6.0,
-    body_diameter_mm: f64 = 32.0,
-    young_modulus_mpa: f64 = 0.6,
-    polytropic_k: f64 = 1.4,
-    gas_temperature_k: f64 = 297.0,
-    finger_natural_hz: f64 = 12.0,
-    finger_damping: f64 = 0.4,
-    sensor_bits: u32 = 12,
-    sensor_full_scale_kpa: f64 = 1000.0,
-    sensor_noise_kpa: f64 = 0.3,
-    /// The true angle map's μ1, deg/MPa² (absent: the finger's calibration).
-    angle_mu1: Option<f64> = None,
-    /// The true angle map's μ2, deg/MPa (absent: the finger's calibration).
-    angle_mu2: Option<f64> = None,
-    /// The true angle map's dead zone, MPa (absent: the finger's calibration).
-    angle_dead_zone_mpa: Option<f64> = None,
+    dead_volume_ml: f64 = 2.0, Range::Within(0.0, 1000.0);
+    /// Air chamber length at rest, mm.
+    chamber_length_mm: f64 = 70.0, Range::Within(1.0, 1000.0);
+    /// Air chamber diameter, mm.
+    chamber_diameter_mm: f64 = 6.0, Range::Within(0.1, 100.0);
+    /// Finger body diameter (its cross-section less the chamber's carries the load), mm; more
+    /// than `chamber_diameter_mm`.
+    body_diameter_mm: f64 = 32.0, Range::Within(0.1, 500.0);
+    /// Young's modulus of the silicone, MPa (elongation, paper Eq. 5).
+    young_modulus_mpa: f64 = 0.6, Range::Within(0.01, 1000.0);
+    /// Polytropic exponent k of the energy equation (1.0 isothermal … 1.67).
+    polytropic_k: f64 = 1.4, Range::Within(1.0, 1.67);
+    /// Gas temperature, K.
+    gas_temperature_k: f64 = 297.0, Range::Within(200.0, 400.0);
+    /// Natural frequency of the finger's bending, Hz.
+    finger_natural_hz: f64 = 12.0, Range::Within(0.1, 1000.0);
+    /// Damping ratio of the finger's bending.
+    finger_damping: f64 = 0.4, Range::Within(0.01, 10.0);
+    /// ADC resolution, bits.
+    sensor_bits: u32 = 12, Range::Within(4.0, 24.0);
+    /// Sensor range 0 … full scale, kPa gauge.
+    sensor_full_scale_kpa: f64 = 1000.0, Range::Within(1.0, 100_000.0);
+    /// Standard deviation of the sensor noise, kPa.
+    sensor_noise_kpa: f64 = 0.3, Range::Within(0.0, 100.0);
+    /// The finger's true angle map: μ1, deg/MPa² (absent: the finger's `calibration.mu1`).
+    angle_mu1: Option<f64> = None, Range::Within(0.0, 100_000.0);
+    /// μ2, deg/MPa (absent: the finger's `calibration.mu2`).
+    angle_mu2: Option<f64> = None, Range::Within(-10_000.0, 10_000.0);
+    /// Its dead zone, MPa (absent: the finger's `calibration.dead_zone_mpa`).
+    angle_dead_zone_mpa: Option<f64> = None, Range::Within(0.0, 1.0);
 }
 
 impl PlantConfig {
@@ -145,29 +155,11 @@ impl PlantConfig {
     /// Checks every key but the angle map; `key` names a key for the error (`plant.…` or
     /// `finger[i].plant.…`).
     pub(super) fn validate(&self, rate_hz: f64, key: &dyn Fn(&str) -> String) -> Result<(), Failure> {
+        self.check_ranges(key)?;
         within(key("step_us"), self.step_us, 0.1, 1e6 / rate_hz)?;
-        // Bounds wide enough for any rig, narrow enough that the integration stays meaningful.
-        within(key("valve_conductance"), self.valve_conductance, 1e-13, 1e-7)?;
-        within(key("valve_critical_ratio"), self.valve_critical_ratio, 0.0, 0.99)?;
-        within(key("valve_delay_ms"), self.valve_delay_ms, 0.0, 100.0)?;
-        within(key("valve_min_on_ms"), self.valve_min_on_ms, 0.0, 100.0)?;
-        within(key("dead_volume_ml"), self.dead_volume_ml, 0.0, 1000.0)?;
-        within(key("chamber_length_mm"), self.chamber_length_mm, 1.0, 1000.0)?;
-        within(key("chamber_diameter_mm"), self.chamber_diameter_mm, 0.1, 100.0)?;
-        within(key("body_diameter_mm"), self.body_diameter_mm, 0.1, 500.0)?;
         if self.body_diameter_mm <= self.chamber_diameter_mm {
             return Err((key("body_diameter_mm"), format!("must exceed {}", key("chamber_diameter_mm"))));
         }
-        within(key("young_modulus_mpa"), self.young_modulus_mpa, 0.01, 1000.0)?;
-        within(key("polytropic_k"), self.polytropic_k, 1.0, 1.67)?;
-        within(key("gas_temperature_k"), self.gas_temperature_k, 200.0, 400.0)?;
-        within(key("finger_natural_hz"), self.finger_natural_hz, 0.1, 1000.0)?;
-        within(key("finger_damping"), self.finger_damping, 0.01, 10.0)?;
-        if !(4..=24).contains(&self.sensor_bits) {
-            return Err((key("sensor_bits"), format!("must lie in [4, 24], got {}", self.sensor_bits)));
-        }
-        within(key("sensor_full_scale_kpa"), self.sensor_full_scale_kpa, 1.0, 100_000.0)?;
-        within(key("sensor_noise_kpa"), self.sensor_noise_kpa, 0.0, 100.0)?;
         Ok(())
     }
 }
@@ -184,17 +176,6 @@ pub(super) fn finger_plant(
     let merged = plant.with(overrides);
     let key = |name: &str| if overrides.sets(name) { format!("{at}.plant.{name}") } else { format!("plant.{name}") };
     merged.validate(rate_hz, &key)?;
-    for (name, value) in [
-        ("angle_mu1", merged.angle_mu1),
-        ("angle_mu2", merged.angle_mu2),
-        ("angle_dead_zone_mpa", merged.angle_dead_zone_mpa),
-    ] {
-        if let Some(v) = value
-            && !v.is_finite()
-        {
-            return Err((key(name), format!("must be a finite number, got {v}")));
-        }
-    }
     merged.angle_map(calibration).map_err(|e| {
         let set = ["angle_mu1", "angle_mu2", "angle_dead_zone_mpa"]
             .into_iter()

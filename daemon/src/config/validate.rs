@@ -2,6 +2,7 @@
 
 use super::{Config, FingerConfig, plant};
 use crate::control::asmc_eso::MAX_DELAY_PERIODS;
+use crate::control::eso::error_spectral_radius;
 use crate::model::angle_map::AngleMap;
 
 pub(super) type Failure = (String, String);
@@ -11,14 +12,6 @@ pub(super) fn positive(key: String, value: f64) -> Result<(), Failure> {
         Ok(())
     } else {
         Err((key, format!("must be a finite number > 0, got {value}")))
-    }
-}
-
-pub(super) fn non_negative(key: String, value: f64) -> Result<(), Failure> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err((key, format!("must be a finite number ≥ 0, got {value}")))
     }
 }
 
@@ -32,30 +25,16 @@ pub(super) fn within(key: String, value: f64, low: f64, high: f64) -> Result<(),
 
 impl Config {
     pub(super) fn validate(&self) -> Result<(), Failure> {
+        self.control_loop.check_ranges(&|key| format!("loop.{key}"))?;
+        self.supply.check_ranges(&|key| format!("supply.{key}"))?;
         let rate = self.control_loop.rate_hz;
-        within("loop.rate_hz".into(), rate, 100.0, 50_000.0)?;
-        let l = &self.control_loop;
-        if !(1..=99).contains(&l.priority) {
-            return Err(("loop.priority".into(), format!("must lie in [1, 99], got {}", l.priority)));
-        }
-        if let Some(cpu) = l.cpu
-            && cpu >= 1024
-        {
-            return Err(("loop.cpu".into(), format!("must be a CPU number below 1024, got {cpu}")));
-        }
-        if !(1..=100_000).contains(&l.telemetry_decimation) {
-            return Err((
-                "loop.telemetry_decimation".into(),
-                format!("must lie in [1, 100000], got {}", l.telemetry_decimation),
-            ));
-        }
+        within("loop.stall_ms".into(), self.control_loop.stall_ms, 4e3 / rate, 10_000.0)?;
         if self.fingers.len() > softfinger_shared::MAX_FINGERS {
             return Err((
                 "finger".into(),
                 format!("at most {} fingers per hand, got {}", softfinger_shared::MAX_FINGERS, self.fingers.len()),
             ));
         }
-        positive("supply.pressure_kpa".into(), self.supply.pressure_kpa)?;
         self.plant.validate(rate, &|key| format!("plant.{key}"))?;
         if self.fingers.is_empty() {
             return Err(("finger".into(), "at least one [[finger]] is needed".into()));
@@ -84,13 +63,24 @@ impl FingerConfig {
                 format!("must be 1 to {limit} ASCII letters, digits, '_' or '-', got {:?}", self.name),
             ));
         }
+        self.calibration.check_ranges(&|key| format!("{at}.calibration.{key}"))?;
+        self.limits.check_ranges(&|key| format!("{at}.limits.{key}"))?;
+        self.model.check_ranges(&|key| format!("{at}.model.{key}"))?;
+        self.controller.check_ranges(&|key| format!("{at}.controller.{key}"))?;
         let c = &self.calibration;
         let map = AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa)
             .map_err(|e| (format!("{at}.calibration"), e.to_string()))?;
         let l = &self.limits;
-        within(format!("{at}.limits.min_angle_deg"), l.min_angle_deg, 0.0, 360.0)?;
+        if c.dead_zone_mpa * 1e3 >= l.max_pressure_kpa {
+            return Err((
+                format!("{at}.calibration.dead_zone_mpa"),
+                format!(
+                    "{} MPa lies at or above limits.max_pressure_kpa ({} kPa): the finger could not bend",
+                    c.dead_zone_mpa, l.max_pressure_kpa
+                ),
+            ));
+        }
         within(format!("{at}.limits.max_angle_deg"), l.max_angle_deg, l.min_angle_deg, 360.0)?;
-        positive(format!("{at}.limits.max_pressure_kpa"), l.max_pressure_kpa)?;
         let supply = config.supply.pressure_kpa;
         let reachable_kpa = l.max_pressure_kpa.min(supply);
         let top_deg = map.angle(reachable_kpa * 1e3).to_degrees();
@@ -104,22 +94,8 @@ impl FingerConfig {
             ));
         }
         let m = &self.model;
-        within(format!("{at}.model.valve_conductance"), m.valve_conductance, 1e-13, 1e-7)?;
-        within(format!("{at}.model.valve_critical_ratio"), m.valve_critical_ratio, 0.0, 0.99)?;
-        if let Some(c) = m.vent_valve_conductance {
-            within(format!("{at}.model.vent_valve_conductance"), c, 1e-13, 1e-7)?;
-        }
-        if let Some(b) = m.vent_valve_critical_ratio {
-            within(format!("{at}.model.vent_valve_critical_ratio"), b, 0.0, 0.99)?;
-        }
         let period_ms = 1e3 / config.control_loop.rate_hz;
         within(format!("{at}.model.valve_delay_ms"), m.valve_delay_ms, 0.0, MAX_DELAY_PERIODS as f64 * period_ms)?;
-        within(format!("{at}.model.valve_min_on_ms"), m.valve_min_on_ms, 0.0, 1000.0)?;
-        positive(format!("{at}.model.volume_ml"), m.volume_ml)?;
-        within(format!("{at}.model.polytropic_k"), m.polytropic_k, 1.0, 1.67)?;
-        positive(format!("{at}.model.gas_temperature_k"), m.gas_temperature_k)?;
-        positive(format!("{at}.model.natural_hz"), m.natural_hz)?;
-        positive(format!("{at}.model.damping"), m.damping)?;
         let g = &self.controller;
         let nyquist_rad_s = std::f64::consts::PI * config.control_loop.rate_hz;
         within(
@@ -128,23 +104,19 @@ impl FingerConfig {
             1.0,
             0.5 * nyquist_rad_s,
         )?;
-        positive(format!("{at}.controller.beta1"), g.beta1)?;
-        positive(format!("{at}.controller.beta2"), g.beta2)?;
-        positive(format!("{at}.controller.sliding_gain_per_s"), g.sliding_gain_per_s)?;
-        non_negative(format!("{at}.controller.adaptation_gain"), g.adaptation_gain)?;
-        non_negative(format!("{at}.controller.adaptation_leakage_per_s"), g.adaptation_leakage_per_s)?;
-        non_negative(format!("{at}.controller.robust_gain_max_kpa_per_s"), g.robust_gain_max_kpa_per_s)?;
-        within(format!("{at}.controller.hold_band_pulses"), g.hold_band_pulses, 0.0, 10.0)?;
-        within(format!("{at}.controller.reverse_rest_ms"), g.reverse_rest_ms, 0.0, 1000.0)?;
-        within(format!("{at}.controller.close_periods"), g.close_periods, 0.0, 100.0)?;
-        within(format!("{at}.controller.flow_margin"), g.flow_margin, 0.05, 1.0)?;
-        within(format!("{at}.controller.shaper_frequency_ratio"), g.shaper_frequency_ratio, 0.5, 1.5)?;
-        within(format!("{at}.controller.pulse_gap_ms"), g.pulse_gap_ms, 0.0, 100.0)?;
-        within(format!("{at}.controller.max_openings_per_s"), g.max_openings_per_s, 1.0, 10_000.0)?;
-        within(format!("{at}.controller.opening_burst"), g.opening_burst, 1.0, 1000.0)?;
-        within(format!("{at}.controller.noise_band_sigmas"), g.noise_band_sigmas, 0.0, 20.0)?;
         within(format!("{at}.controller.max_learned_min_on_ms"), g.max_learned_min_on_ms, m.valve_min_on_ms, 100.0)?;
-        positive(format!("{at}.controller.hysteresis_band_kpa"), g.hysteresis_band_kpa)?;
+        let radius =
+            error_spectral_radius(g.observer_bandwidth_rad_s, g.beta1, g.beta2, 1.0 / config.control_loop.rate_hz);
+        if radius >= 0.999 {
+            return Err((
+                format!("{at}.controller.beta2"),
+                format!(
+                    "the observer (ω0 {} rad/s, β1 {}, β2 {}) does not converge at {} Hz (spectral radius {radius:.4}): \
+                     it needs β2·ω0/rate_hz < β1; the defaults β1 = 2, β2 = 1 do",
+                    g.observer_bandwidth_rad_s, g.beta1, g.beta2, config.control_loop.rate_hz
+                ),
+            ));
+        }
         Ok(())
     }
 }

@@ -9,9 +9,9 @@
 
 use crate::control::eso::Eso;
 use crate::control::reference::Reference;
-use crate::control::valve_command::ValveCommand;
 use crate::control::valve_learning::{LearnedValves, LearningLimits, ValveLearning, delivers};
 use crate::control::valve_realiser::{HoldBand, ValveRealiser};
+use crate::interface::ValveCommand;
 use crate::model::valve_flow::ValvePair;
 
 /// The longest valve delay the controller compensates, in control periods.

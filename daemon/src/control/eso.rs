@@ -40,6 +40,22 @@ impl Eso {
     }
 }
 
+/// The spectral radius of the observer's error dynamics with forward Euler at step `dt`: below 1
+/// the estimate converges, at 1 or above it diverges. The error follows
+/// [[1 − h·d1, h], [−h·d2, 1]], whose characteristic polynomial is λ² − (2 − h·d1)·λ + c with
+/// c = 1 − h·d1 + h²·d2.
+pub fn error_spectral_radius(bandwidth: f64, beta1: f64, beta2: f64, dt: f64) -> f64 {
+    let (hd1, h2d2) = (dt * beta1 * bandwidth, dt * dt * beta2 * bandwidth * bandwidth);
+    let (trace, c) = (2.0 - hd1, 1.0 - hd1 + h2d2);
+    let discriminant = trace * trace - 4.0 * c;
+    if discriminant < 0.0 {
+        c.sqrt()
+    } else {
+        let root = discriminant.sqrt();
+        ((trace + root) / 2.0).abs().max(((trace - root) / 2.0).abs())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -58,6 +74,22 @@ mod tests {
         assert!((eso.z2 - f).abs() < 1e-3 * f.abs(), "{}", eso.z2);
         // Steady lag of a type-2 observer on a ramp is zero.
         assert!((eso.z1 - y).abs() < 20.0, "{} vs {y}", eso.z1);
+    }
+
+    #[test]
+    fn its_error_converges_exactly_when_the_spectral_radius_is_below_one() {
+        for (beta1, beta2, bandwidth) in
+            [(2.0, 1.0, 300.0), (1e-4, 100.0, 339.0), (2.0, 1.0, 9000.0), (0.5, 0.05, 2000.0)]
+        {
+            let radius = error_spectral_radius(bandwidth, beta1, beta2, 5e-4);
+            let mut eso = Eso::new(bandwidth, beta1, beta2, 1.0);
+            eso.reset(1000.0);
+            for _ in 0..20_000 {
+                eso.step(0.0, 0.0, 5e-4);
+            }
+            let converged = eso.z1.abs() < 1e-3 && eso.z2.abs() < 1.0;
+            assert_eq!(converged, radius < 1.0, "β1 {beta1} β2 {beta2} ω0 {bandwidth}: radius {radius}, z1 {}", eso.z1);
+        }
     }
 
     #[test]

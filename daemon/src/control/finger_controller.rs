@@ -5,9 +5,9 @@
 use crate::control::asmc_eso::{AsmcEso, AsmcEsoState};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{Reference, ReferenceShaper};
-use crate::control::valve_command::ValveCommand;
 use crate::control::valve_learning::LearnedValves;
 use crate::control::valve_realiser::ValveRealiser;
+use crate::interface::ValveCommand;
 use crate::model::angle_map::AngleMap;
 
 /// The pressure law of a finger.

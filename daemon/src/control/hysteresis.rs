@@ -1,7 +1,7 @@
 //! The baseline that open-source pneumatic boards use: open K1 below p_ref − band, K2 above
 //! p_ref + band, hold in between.
 
-use crate::control::valve_command::ValveCommand;
+use crate::interface::ValveCommand;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hysteresis {

@@ -11,7 +11,7 @@ use serde::Deserialize;
 use crate::model::finger::FingerDynamics;
 
 /// Which shaper.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ShaperKind {
     /// Zero vibration: impulses 1 : K at 0 and T/2.

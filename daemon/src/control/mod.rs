@@ -8,6 +8,5 @@ pub mod hysteresis;
 pub mod input_shaper;
 pub mod reference;
 pub mod setpoint_stream;
-pub mod valve_command;
 pub mod valve_learning;
 pub mod valve_realiser;

@@ -18,7 +18,7 @@
 
 use crate::control::input_shaper::{InputShaper, ShaperKind};
 use crate::control::setpoint_stream::SetpointStream;
-use crate::control::valve_command::ValveCommand;
+use crate::interface::ValveCommand;
 use crate::model::angle_map::AngleMap;
 use crate::model::finger::{FingerDynamics, FingerState};
 use crate::model::valve_flow::ValvePair;

@@ -17,7 +17,7 @@
 //!
 //! Plain arrays, no allocation, no clock: time is counted in control periods.
 
-use crate::control::valve_command::ValveCommand;
+use crate::interface::ValveCommand;
 
 /// The longest delay the bank considers, periods.
 pub const MAX_LAG: usize = 40;

@@ -3,7 +3,7 @@
 //! valve can make, pulses that aim where the reference is going (so that a train of them straddles a
 //! moving reference), a budget of openings per valve (valve life), and counters of valve openings.
 
-use crate::control::valve_command::ValveCommand;
+use crate::interface::ValveCommand;
 
 /// When valves open and close, in the pressure domain. `demand` is the pressure rate the law asks
 /// the valves for (Pa/s) and `gain` the law's K (1/s): a demand of K·Δ means "Δ Pa away".

@@ -19,6 +19,7 @@ use crate::daemon::arbiter::{Arbiter, Verdict};
 use crate::daemon::housekeeping::Report;
 use crate::rt::clock::Clock;
 use crate::rt::hand_loop::LoopPorts;
+use crate::rt::stall_watch::Heartbeat;
 use crate::rt::thread::StatsOutput;
 
 /// Most clients that may publish setpoints at once.
@@ -173,11 +174,14 @@ pub struct Hand<'a> {
     pub template: &'a StatusTemplate,
     /// To the housekeeping thread.
     pub log: &'a std::sync::mpsc::Sender<Report>,
+    /// The loop's heartbeat: its supervisor's stall trips show here before the loop runs again.
+    pub heartbeat: &'a Heartbeat,
 }
 
 /// Serves until `stop` is raised.
 pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBool) -> CommsCounters {
-    let Hand { arbiter, loop_ports, stats, template, log } = hand;
+    let Hand { arbiter, loop_ports, stats, template, log, heartbeat } = hand;
+    let mut trips_seen = 0;
     let mut counters = CommsCounters::default();
     let mut last_status_ns = 0;
     let mut last_stats_log_ns = clock.now_ns();
@@ -231,12 +235,22 @@ pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBo
             loop_ports.commands[index].write(command);
         }
         let mut fault_rose = false;
+        let trips = heartbeat.trips();
+        if trips != trips_seen {
+            // The loop stalled: every finger is faulted, though no telemetry says so yet.
+            trips_seen = trips;
+            fault_rose = true;
+            for finger_faults in faults.iter_mut().take(template.fingers.len()) {
+                *finger_faults |= fault::LOOP_STALLED;
+            }
+        }
+        const LATCHING: u32 = fault::SENSOR_INVALID | fault::LOOP_STALLED;
         while let Some(sample) = loop_ports.telemetry.pop() {
             for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
                 let f = &sample.finger[i];
-                let latched = f.faults & fault::SENSOR_INVALID;
+                let latched = f.faults & LATCHING;
                 fault_rose |= latched & !faults[i] != 0;
-                if latched != faults[i] & fault::SENSOR_INVALID {
+                if latched != faults[i] & LATCHING {
                     let finger = template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
                     let flags = if latched == 0 { 0 } else { f.faults };
                     let _ = log.send(Report::Faults { finger, flags });

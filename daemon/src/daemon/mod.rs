@@ -4,3 +4,4 @@ pub mod arbiter;
 pub mod comms;
 pub mod housekeeping;
 pub mod run;
+pub mod supervisor;

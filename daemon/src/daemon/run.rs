@@ -11,9 +11,11 @@ use crate::config::{BackendKind, Config};
 use crate::daemon::arbiter::{Arbiter, FingerLimits};
 use crate::daemon::comms::{self, StatusTemplate};
 use crate::daemon::housekeeping;
+use crate::daemon::supervisor::{self, Supervisor};
 use crate::hw::hardware_hand::HardwareHand;
+use crate::interface::Backend;
 use crate::rt::clock::{Clock, MonotonicClock};
-use crate::rt::hand_loop::{Backend, HandLoop, LoopFinger};
+use crate::rt::hand_loop::{HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
 
 static SIGNALLED: AtomicBool = AtomicBool::new(false);
@@ -68,6 +70,7 @@ fn serve<B: Backend + Send + 'static>(
         .collect();
     let (hand, mut loop_ports) =
         HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
+    let (heartbeat, emergency) = (hand.heartbeat(), hand.emergency_stop());
     let ports = comms::create(instance).map_err(|e| e.to_string())?;
 
     let (stop, mut stats_in, mut stats_out) = loop_channels();
@@ -137,6 +140,15 @@ fn serve<B: Backend + Send + 'static>(
         if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }
     );
     let (log, housekeeper) = housekeeping::spawn().map_err(|e| format!("starting the housekeeping thread: {e}"))?;
+    let supervisor = Supervisor {
+        heartbeat: std::sync::Arc::clone(&heartbeat),
+        emergency,
+        stall: std::time::Duration::from_secs_f64(config.control_loop.stall_ms * 1e-3),
+        stop: std::sync::Arc::clone(&stop),
+    }
+    .spawn()
+    .map_err(|e| format!("starting the supervisor thread: {e}"))?;
+    supervisor::notify_ready();
     let clock = MonotonicClock;
     let started = clock.now_ns();
     let hand = comms::Hand {
@@ -145,11 +157,14 @@ fn serve<B: Backend + Send + 'static>(
         stats: &mut stats_out,
         template: &template,
         log: &log,
+        heartbeat: &heartbeat,
     };
     let counters = comms::serve(&ports, hand, &clock, &SIGNALLED);
+    supervisor::notify_stopping();
     drop(log);
     let _ = housekeeper.join();
     stop.store(true, Ordering::Relaxed);
+    let _ = supervisor.join();
     loop_thread.join().map_err(|_| "the loop thread panicked".to_owned())?;
     let stats = *stats_out.read();
     tracing::info!(

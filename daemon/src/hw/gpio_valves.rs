@@ -8,12 +8,12 @@
 //! unwinding the loop thread) it writes them again and keeps the lines, so that they stay there
 //! until the process ends and the kernel releases them.
 
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use gpio_cdev::{Chip, LineRequestFlags, MultiLineHandle};
 
-use crate::control::valve_command::ValveCommand;
-use crate::hw::{HardwareError, ValveBank};
+use crate::interface::ValveCommand;
+use crate::interface::{EmergencyStop, HardwareError, ValveBank};
 
 /// A line of a chip, by offset or by the name the device tree (or gpio-sim) gives it.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
@@ -43,7 +43,9 @@ pub struct FingerValveLines {
 }
 
 struct ChipLines {
-    handle: MultiLineHandle,
+    /// Shared with the emergency stop, which writes it from the supervisor's thread (the kernel
+    /// serialises the ioctls of one line handle).
+    handle: Arc<MultiLineHandle>,
     values: Vec<u8>,
 }
 
@@ -62,7 +64,7 @@ pub struct GpioValveBank {
 }
 
 /// Lines of dropped banks, held at their shutdown values until the process exits.
-static HELD_AT_SHUTDOWN: Mutex<Vec<MultiLineHandle>> = Mutex::new(Vec::new());
+static HELD_AT_SHUTDOWN: Mutex<Vec<Arc<MultiLineHandle>>> = Mutex::new(Vec::new());
 
 /// Releases the lines that dropped banks keep (tests that request the same lines again).
 pub fn release_held_lines() {
@@ -190,9 +192,19 @@ impl GpioValveBank {
                 .get_lines(&p.offsets)
                 .and_then(|lines| lines.request(LineRequestFlags::OUTPUT, &values, consumer))
                 .map_err(|e| format!("requesting lines {:?} of {} as outputs: {e}", p.offsets, p.path))?;
-            chips.push(ChipLines { handle, values });
+            chips.push(ChipLines { handle: Arc::new(handle), values });
         }
         Ok(Self { chips, fingers: slots, shutdown })
+    }
+
+    /// Writes every line's shutdown value from any thread, without the bank.
+    pub fn emergency_stop(&self) -> GpioEmergencyStop {
+        let mut chips: Vec<(Arc<MultiLineHandle>, Vec<u8>)> =
+            self.chips.iter().map(|c| (Arc::clone(&c.handle), c.values.clone())).collect();
+        for slot in &self.fingers {
+            slot.set(&mut chips[slot.chip].1, self.shutdown);
+        }
+        GpioEmergencyStop { chips }
     }
 
     /// Line values as last written, per finger: (K1, K2).
@@ -236,6 +248,20 @@ impl ValveBank for GpioValveBank {
             let _ = self.write_shadow();
         }
         written
+    }
+}
+
+/// The shutdown values of every chip's lines, written through shared line handles.
+pub struct GpioEmergencyStop {
+    chips: Vec<(Arc<MultiLineHandle>, Vec<u8>)>,
+}
+
+impl EmergencyStop for GpioEmergencyStop {
+    fn stop_valves(&self) {
+        for (handle, values) in &self.chips {
+            // Nothing better can be done here if the ioctl fails; the supervisor reports the stall.
+            let _ = handle.set_values(values);
+        }
     }
 }
 

@@ -7,14 +7,13 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::config::{AdcConfig, Config, ShutdownValves};
-use crate::control::valve_command::ValveCommand;
 use crate::hw::ads1x15_i2c::Ads1x15I2c;
 use crate::hw::gpio_valves::{FingerValveLines, GpioValveBank};
 use crate::hw::mcp320x_spi::Mcp320xSpi;
 use crate::hw::pressure_sensor::SensorChannel;
 use crate::hw::sampler::{AdcDevice, SampleSlot, SampledChannel, SampledPressures, Sampler};
-use crate::hw::{HardwareError, PressureInputs, ValveBank};
-use crate::rt::hand_loop::Backend;
+use crate::interface::ValveCommand;
+use crate::interface::{Backend, HardwareError, PressureInputs, ValveBank};
 use crate::units::kpa_to_pa;
 
 /// Valves, sensors and their samplers (dropped in this order).
@@ -134,4 +133,8 @@ impl PressureInputs for HardwareHand {
     }
 }
 
-impl Backend for HardwareHand {}
+impl Backend for HardwareHand {
+    fn emergency_stop(&self) -> Arc<dyn crate::interface::EmergencyStop> {
+        Arc::new(self.valves.emergency_stop())
+    }
+}

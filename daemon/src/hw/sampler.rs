@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 use softfinger_shared::fault;
 
 use crate::hw::pressure_sensor::{SensorChannel, SensorFault};
-use crate::hw::{HardwareError, PressureInputs};
+use crate::interface::{HardwareError, PressureInputs};
 use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::thread::{RealTimeSettings, make_real_time};
 

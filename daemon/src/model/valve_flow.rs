@@ -1,7 +1,7 @@
 //! ISO 6358 mass flow through a valve (paper Eq. 20) and the flow a K1/K2 pair delivers to a
 //! chamber for each valve command (Eq. 21).
 
-use crate::control::valve_command::ValveCommand;
+use crate::interface::ValveCommand;
 use crate::units::{ATMOSPHERE_PA, ISO6358_DENSITY, ISO6358_TEMPERATURE_K};
 
 /// A valve's ISO 6358 flow characteristic.

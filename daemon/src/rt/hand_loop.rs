@@ -12,8 +12,8 @@ use softfinger_shared::{FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSI
 use triple_buffer::{Input, Output, triple_buffer};
 
 use crate::control::finger_controller::{FingerController, Override};
-use crate::control::valve_command::ValveCommand;
-use crate::hw::{PressureInputs, ValveBank};
+use crate::interface::{Backend, ValveCommand};
+use crate::rt::stall_watch::Heartbeat;
 use crate::units::{pa_to_kpa, rad_to_deg};
 
 /// What a finger is to do.
@@ -30,7 +30,7 @@ pub enum Target {
 }
 
 /// What a finger does when nobody holds it, and while a fault is latched.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SafeAction {
     /// Open K2: the finger relaxes.
@@ -63,27 +63,6 @@ impl FingerCommand {
     pub const VENT: Self = Self { target: Target::Vent, lease_until_ns: 0, clear_faults: 0, stamp_ns: 0 };
 }
 
-/// The hardware of a hand: valves and sensors, and for a simulated hand the passing of time.
-pub trait Backend: ValveBank + PressureInputs {
-    /// `elapsed_s` of real time passed since the previous cycle (the simulated plant integrates it).
-    fn elapse(&mut self, _elapsed_s: f64) {}
-
-    /// A finger's true bending angle, rad: known only to a simulated plant (NaN on hardware).
-    fn true_angle(&self, _finger: usize) -> f64 {
-        f64::NAN
-    }
-}
-
-impl Backend for crate::sim::plant::SimHand {
-    fn elapse(&mut self, elapsed_s: f64) {
-        self.advance(elapsed_s);
-    }
-
-    fn true_angle(&self, finger: usize) -> f64 {
-        self.finger(finger).angle()
-    }
-}
-
 /// The comms thread's ends of a hand loop's exchange.
 pub struct LoopPorts {
     pub commands: Vec<Input<FingerCommand>>,
@@ -109,6 +88,9 @@ pub struct HandLoop<B: Backend> {
     cycle: u64,
     dropped: u64,
     write_errors: u64,
+    /// The cycle count for the supervisor, and its stall trips (each latches a fault).
+    heartbeat: Arc<Heartbeat>,
+    trips_seen: u64,
 }
 
 impl<B: Backend> HandLoop<B> {
@@ -143,8 +125,20 @@ impl<B: Backend> HandLoop<B> {
             cycle: 0,
             dropped: 0,
             write_errors: 0,
+            heartbeat: Arc::new(Heartbeat::default()),
+            trips_seen: 0,
         };
         (hand, LoopPorts { commands: inputs, telemetry })
+    }
+
+    /// What the loop shares with its supervisor.
+    pub fn heartbeat(&self) -> Arc<Heartbeat> {
+        Arc::clone(&self.heartbeat)
+    }
+
+    /// The backend's emergency stop, for the supervisor.
+    pub fn emergency_stop(&self) -> Arc<dyn crate::interface::EmergencyStop> {
+        self.backend.emergency_stop()
     }
 
     /// Telemetry samples dropped because the queue was full.
@@ -160,6 +154,16 @@ impl<B: Backend> HandLoop<B> {
     /// One cycle at `now_ns`, `elapsed_s` after the previous one; `timing` describes the previous
     /// cycle and goes out with the telemetry.
     pub fn cycle(&mut self, now_ns: u64, elapsed_s: f64, timing: LoopTiming) {
+        self.heartbeat.beat(self.cycle + 1);
+        let trips = self.heartbeat.trips();
+        if trips != self.trips_seen {
+            // The supervisor found this loop stalled and stopped the valves: every finger keeps to
+            // its safe action until its faults are cleared.
+            self.trips_seen = trips;
+            for slot in &mut self.fingers {
+                slot.latched |= fault::LOOP_STALLED;
+            }
+        }
         self.backend.elapse(elapsed_s);
         if self.backend.read(&mut self.measured).is_err() {
             self.write_errors += 1;
@@ -284,6 +288,7 @@ impl FingerSlot {
 mod tests {
     use super::*;
     use crate::config::{Config, ControllerKind, SIM_CONFIG};
+    use crate::interface::{HardwareError, PressureInputs, ValveBank};
     use crate::sim::plant::{FingerPlant, SimHand};
 
     const PERIOD_NS: u64 = 200_000;
@@ -295,13 +300,13 @@ mod tests {
     }
 
     impl ValveBank for Rig {
-        fn write(&mut self, commands: &[ValveCommand]) -> Result<(), crate::hw::HardwareError> {
+        fn write(&mut self, commands: &[ValveCommand]) -> Result<(), HardwareError> {
             self.hand.write(commands)
         }
     }
 
     impl PressureInputs for Rig {
-        fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), crate::hw::HardwareError> {
+        fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
             self.hand.read(gauge_pa)?;
             if self.sensor_dead {
                 gauge_pa.fill(f64::NAN);
@@ -311,6 +316,10 @@ mod tests {
     }
 
     impl Backend for Rig {
+        fn emergency_stop(&self) -> Arc<dyn crate::interface::EmergencyStop> {
+            self.hand.emergency_stop()
+        }
+
         fn elapse(&mut self, elapsed_s: f64) {
             self.hand.advance(elapsed_s);
         }
@@ -414,6 +423,33 @@ mod tests {
         let t = run(&mut hand, &ports, 2510, 5000);
         assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0));
         assert!((t.finger[0].theta_est_deg - 30.0).abs() < 0.3);
+    }
+
+    #[test]
+    fn a_stall_trip_latches_a_fault_on_every_finger_until_cleared() {
+        let (mut hand, mut ports) = rig(2, 16);
+        ports.commands[0].write(angle_command(30.0, 0));
+        ports.commands[1].write(angle_command(20.0, 0));
+        run(&mut hand, &ports, 0, 2000);
+        let heartbeat = hand.heartbeat();
+        assert_eq!(heartbeat.cycles(), 2000, "the loop beats once per cycle");
+        // The loop stands still for 0.3 s; the supervisor finds it stalled, stops the valves and
+        // counts a trip. The finger vents during the stall, not only once the loop runs again.
+        let held_pa = hand.backend.hand.finger(0).pressure_pa();
+        hand.emergency_stop().stop_valves();
+        heartbeat.trip();
+        hand.cycle(2000 * PERIOD_NS + 300_000_000, 0.3, LoopTiming::default());
+        let vented_pa = hand.backend.hand.finger(0).pressure_pa();
+        assert!(held_pa > 50e3 && vented_pa < 0.1 * held_pa, "{held_pa} Pa before the stall, {vented_pa} Pa after");
+        let t = run(&mut hand, &ports, 3501, 10);
+        for f in &t.finger[..2] {
+            assert_eq!((f.mode, f.k1, f.k2), (mode::FAULTED, 0, 1));
+            assert_ne!(f.faults & fault::LOOP_STALLED, 0);
+        }
+        ports.commands[0].write(FingerCommand { clear_faults: 1, ..angle_command(30.0, 0) });
+        let t = run(&mut hand, &ports, 3511, 10);
+        assert_eq!(t.finger[0].mode, mode::TRACKING, "cleared");
+        assert_eq!(t.finger[1].mode, mode::FAULTED, "the other finger's fault holds until it is cleared too");
     }
 
     #[test]

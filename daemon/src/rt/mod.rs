@@ -4,4 +4,5 @@
 pub mod clock;
 pub mod hand_loop;
 pub mod schedule;
+pub mod stall_watch;
 pub mod thread;

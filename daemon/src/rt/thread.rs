@@ -9,8 +9,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use softfinger_shared::LoopTiming;
 use triple_buffer::{Input, Output, triple_buffer};
 
+use crate::interface::Backend;
 use crate::rt::clock::Clock;
-use crate::rt::hand_loop::{Backend, HandLoop};
+use crate::rt::hand_loop::HandLoop;
 use crate::rt::schedule::PeriodicSchedule;
 
 /// How the loop thread asks for real time.

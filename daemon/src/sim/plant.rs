@@ -6,8 +6,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::control::valve_command::ValveCommand;
-use crate::hw::{HardwareError, PressureInputs, ValveBank};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::interface::{Backend, EmergencyStop, HardwareError, PressureInputs, ValveBank, ValveCommand};
 use crate::model::angle_map::AngleMap;
 use crate::model::chamber::Chamber;
 use crate::model::finger::{FingerDynamics, FingerState};
@@ -122,11 +124,23 @@ impl FingerPlant {
 pub struct SimHand {
     fingers: Vec<FingerPlant>,
     now_s: f64,
+    /// Raised by the emergency stop: the valves vent from the moment it acted (the simulated time
+    /// of the next advance) until the loop writes again.
+    stopped: Arc<AtomicBool>,
+}
+
+/// The simulated hand's emergency stop: its valves vent until the loop writes them again.
+struct SimEmergencyStop(Arc<AtomicBool>);
+
+impl EmergencyStop for SimEmergencyStop {
+    fn stop_valves(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
 }
 
 impl SimHand {
     pub fn new(fingers: Vec<FingerPlant>) -> Self {
-        Self { fingers, now_s: 0.0 }
+        Self { fingers, now_s: 0.0, stopped: Arc::new(AtomicBool::new(false)) }
     }
 
     pub fn finger(&self, index: usize) -> &FingerPlant {
@@ -143,6 +157,12 @@ impl SimHand {
 
     /// Advances the plant by `duration_s`, each finger in whole steps of its own.
     pub fn advance(&mut self, duration_s: f64) {
+        if self.stopped.swap(false, Ordering::Relaxed) {
+            // Stopped while the loop stood still: the valves vented since, until the loop writes.
+            for finger in &mut self.fingers {
+                finger.command(self.now_s, ValveCommand::Vent);
+            }
+        }
         for finger in &mut self.fingers {
             finger.advance(self.now_s, duration_s);
         }
@@ -172,5 +192,19 @@ impl PressureInputs for SimHand {
             *out = finger.sense();
         }
         Ok(())
+    }
+}
+
+impl Backend for SimHand {
+    fn emergency_stop(&self) -> Arc<dyn EmergencyStop> {
+        Arc::new(SimEmergencyStop(Arc::clone(&self.stopped)))
+    }
+
+    fn elapse(&mut self, elapsed_s: f64) {
+        self.advance(elapsed_s);
+    }
+
+    fn true_angle(&self, finger: usize) -> f64 {
+        self.finger(finger).angle()
     }
 }

@@ -6,7 +6,7 @@ use serde::Serialize;
 use crate::config::{Config, ControllerKind, FingerConfig};
 use crate::control::finger_controller::{FingerController, Override};
 use crate::control::valve_learning::LearnedValves;
-use crate::hw::{PressureInputs, ValveBank};
+use crate::interface::{PressureInputs, ValveBank};
 use crate::model::leak::Leaks;
 use crate::sim::plant::{FingerPlant, SimHand};
 use crate::sim::scenario::Scenario;

@@ -7,7 +7,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use softfinger::config::Config;
-use softfinger::hw::PressureInputs;
 use softfinger::hw::adc::{Ads1x15, Mcp320x};
 use softfinger::hw::ads1x15_i2c::Ads1x15I2c;
 use softfinger::hw::gpio_valves::release_held_lines;
@@ -15,6 +14,7 @@ use softfinger::hw::hardware_hand::HardwareHand;
 use softfinger::hw::mcp320x_spi::Mcp320xSpi;
 use softfinger::hw::pressure_sensor::{SensorChannel, Transfer};
 use softfinger::hw::sampler::{AdcDevice, SampleSlot, SampledChannel, SampledPressures, Sampler};
+use softfinger::interface::PressureInputs;
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, Target};
 use softfinger_shared::{LoopTiming, fault, mode};
 

@@ -12,8 +12,8 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use softfinger::config::Config;
-use softfinger::control::valve_command::ValveCommand;
-use softfinger::hw::{PressureInputs, ValveBank};
+use softfinger::interface::ValveCommand;
+use softfinger::interface::{PressureInputs, ValveBank};
 use softfinger_client::{Hand, setpoint_kind};
 use softfinger_shared::mode;
 

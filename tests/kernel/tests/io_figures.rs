@@ -7,13 +7,13 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use softfinger::control::valve_command::ValveCommand;
 use softfinger::hw::adc::{Ads1x15, Mcp320x};
 use softfinger::hw::ads1x15_i2c::Ads1x15I2c;
 use softfinger::hw::gpio_valves::{FingerValveLines, GpioValveBank, LineId, release_held_lines};
 use softfinger::hw::mcp320x_spi::Mcp320xSpi;
 use softfinger::hw::sampler::{AdcDevice, SampleSlot, SampledPressures};
-use softfinger::hw::{PressureInputs, ValveBank};
+use softfinger::interface::ValveCommand;
+use softfinger::interface::{PressureInputs, ValveBank};
 
 use crate::devices::{GPIO_CHIP, I2C_ADDRESS, I2C_BUS, SPI_DEVICE};
 

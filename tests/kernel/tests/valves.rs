@@ -7,9 +7,9 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use gpio_cdev::{Chip, LineRequestFlags};
-use softfinger::control::valve_command::ValveCommand;
-use softfinger::hw::ValveBank;
 use softfinger::hw::gpio_valves::{FingerValveLines, GpioValveBank, LineId, release_held_lines};
+use softfinger::interface::ValveCommand;
+use softfinger::interface::{EmergencyStop, ValveBank};
 
 use crate::devices::{GPIO_CHIP, SimLine, helper_process, sim_lines};
 
@@ -147,6 +147,22 @@ fn a_dropped_bank_holds_the_shutdown_values_until_released() {
     bank.write(&[ValveCommand::Vent; 5]).unwrap();
     drop(bank);
     assert_eq!(values(&lines), [0; 10]);
+    release_held_lines();
+}
+
+#[test]
+fn the_emergency_stop_writes_the_shutdown_values_from_another_thread() {
+    release_held_lines();
+    let lines = sim_lines(10);
+    let mut bank = GpioValveBank::open(&five_fingers(), ValveCommand::Vent, "kernel-test").unwrap();
+    bank.write(&[ValveCommand::Fill; 5]).unwrap();
+    let emergency = bank.emergency_stop();
+    // The supervisor's thread, while the loop (here: this thread, holding the bank) stands still.
+    std::thread::spawn(move || emergency.stop_valves()).join().unwrap();
+    assert_eq!(values(&lines), [0, 1, 0, 1, 0, 1, 0, 1, 0, 1], "every finger vented on its lines");
+    bank.write(&[ValveCommand::Hold; 5]).unwrap();
+    assert_eq!(values(&lines), [0; 10], "the loop's next write takes the lines back");
+    drop(bank);
     release_held_lines();
 }
 

@@ -1,0 +1,54 @@
+//! The hardware interface: what the control loop asks of a hand's hardware, and nothing else. The
+//! valve command (the K1/K2 interlock), the bank of valve pairs, the pressure inputs, the backend
+//! that bundles them, and their errors. The Raspberry Pi drivers (`hw`) and the simulated plant
+//! (`sim`) implement it; the loop (`rt`) and the controllers (`control`) see only this. It imports
+//! nothing of the crate: every other layer may use it.
+
+mod valve_command;
+
+pub use valve_command::ValveCommand;
+
+/// Why a hardware access failed.
+#[derive(Debug, thiserror::Error)]
+pub enum HardwareError {
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("{count} values given for {fingers} fingers")]
+    WrongCount { count: usize, fingers: usize },
+}
+
+/// The valves of a hand: one K1/K2 pair per finger, written together once per loop period.
+pub trait ValveBank {
+    fn write(&mut self, commands: &[ValveCommand]) -> Result<(), HardwareError>;
+}
+
+/// The pressure sensors of a hand: one gauge pressure (Pa) per finger, read once per loop period.
+/// A channel that could not be read is reported as NaN, which the controller treats as a fault.
+pub trait PressureInputs {
+    fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError>;
+
+    /// Why `finger`'s last reading was NaN, as `softfinger_shared::fault` bits (0: not known).
+    fn faults(&self, _finger: usize) -> u32 {
+        0
+    }
+}
+
+/// A way to bring a hand's valves to their shutdown values from another thread than the loop's,
+/// while the loop does not run (a stalled loop thread): the supervisor's last resort.
+pub trait EmergencyStop: Send + Sync {
+    fn stop_valves(&self);
+}
+
+/// The hardware of a hand: valves and sensors, and for a simulated hand the passing of time.
+pub trait Backend: ValveBank + PressureInputs {
+    /// The emergency stop of these valves, for the supervisor.
+    fn emergency_stop(&self) -> std::sync::Arc<dyn EmergencyStop>;
+
+    /// `elapsed_s` of real time passed since the previous cycle (the simulated plant integrates it).
+    fn elapse(&mut self, _elapsed_s: f64) {}
+
+    /// A finger's true bending angle, rad: known only to a simulated plant (NaN on hardware).
+    fn true_angle(&self, _finger: usize) -> f64 {
+        f64::NAN
+    }
+}

@@ -1,0 +1,135 @@
+//! A loop thread stalled on purpose (its backend's read blocks) is caught by the supervisor: the
+//! valves go to their shutdown values from the supervisor's thread while the loop is still stuck,
+//! and once the loop runs again every finger is faulted (`loop stalled`) and vented.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use softfinger::config::{Config, SIM_CONFIG};
+use softfinger::daemon::supervisor::Supervisor;
+use softfinger::interface::{Backend, EmergencyStop, HardwareError, PressureInputs, ValveBank, ValveCommand};
+use softfinger::rt::clock::MonotonicClock;
+use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, Target};
+use softfinger::rt::thread::{loop_channels, run_loop};
+use softfinger::sim::plant::SimHand;
+use softfinger_shared::{fault, mode};
+
+/// The simulated hand, whose sensor read blocks while `stuck` is raised.
+struct StallingHand {
+    hand: SimHand,
+    stuck: Arc<AtomicBool>,
+}
+
+/// Records whether the emergency stop came while the loop was stuck, and passes it on.
+struct Recorder {
+    inner: Arc<dyn EmergencyStop>,
+    stuck: Arc<AtomicBool>,
+    while_stuck: Arc<AtomicBool>,
+}
+
+impl EmergencyStop for Recorder {
+    fn stop_valves(&self) {
+        self.while_stuck.store(self.stuck.load(Ordering::SeqCst), Ordering::SeqCst);
+        self.inner.stop_valves();
+    }
+}
+
+impl ValveBank for StallingHand {
+    fn write(&mut self, commands: &[ValveCommand]) -> Result<(), HardwareError> {
+        self.hand.write(commands)
+    }
+}
+
+impl PressureInputs for StallingHand {
+    fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
+        while self.stuck.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.hand.read(gauge_pa)
+    }
+}
+
+impl Backend for StallingHand {
+    fn emergency_stop(&self) -> Arc<dyn EmergencyStop> {
+        self.hand.emergency_stop()
+    }
+
+    fn elapse(&mut self, elapsed_s: f64) {
+        self.hand.advance(elapsed_s);
+    }
+}
+
+#[test]
+fn a_stalled_loop_is_stopped_by_the_supervisor_and_faults_every_finger() {
+    let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+    let period_s = config.period_s();
+    let fingers = config
+        .fingers
+        .iter()
+        .map(|f| LoopFinger { controller: f.controller(period_s, f.controller.law, 380.0), safe_action: f.safe_action })
+        .collect();
+    let stuck = Arc::new(AtomicBool::new(false));
+    let backend = StallingHand { hand: config.sim_hand(1), stuck: Arc::clone(&stuck) };
+    let (hand, mut ports) = HandLoop::new(fingers, backend, 1, 1 << 16);
+    let heartbeat = hand.heartbeat();
+    let while_stuck = Arc::new(AtomicBool::new(false));
+    let emergency = Arc::new(Recorder {
+        inner: hand.emergency_stop(),
+        stuck: Arc::clone(&stuck),
+        while_stuck: Arc::clone(&while_stuck),
+    });
+    let (stop, mut stats_in, _stats_out) = loop_channels();
+    let loop_stop = Arc::clone(&stop);
+    let period_ns = (period_s * 1e9) as u64;
+    let looping = std::thread::spawn(move || run_loop(hand, &MonotonicClock, period_ns, &loop_stop, &mut stats_in));
+    let supervisor = Supervisor {
+        heartbeat: Arc::clone(&heartbeat),
+        emergency,
+        stall: Duration::from_millis(30),
+        stop: Arc::clone(&stop),
+    }
+    .spawn()
+    .unwrap();
+    for input in &mut ports.commands {
+        input.write(FingerCommand {
+            target: Target::Angle(30f64.to_radians()),
+            lease_until_ns: 0,
+            clear_faults: 0,
+            stamp_ns: 0,
+        });
+    }
+    // Waits on the loop's own progress, bounded so that a broken loop fails instead of hanging.
+    let wait_for = |what: &str, done: &dyn Fn() -> bool| {
+        for _ in 0..20_000 {
+            if done() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        panic!("{what} did not happen");
+    };
+    wait_for("1000 cycles", &|| heartbeat.cycles() > 1000);
+    assert_eq!(heartbeat.trips(), 0, "a loop that cycles is not stalled");
+
+    stuck.store(true, Ordering::SeqCst);
+    wait_for("a trip", &|| heartbeat.trips() > 0);
+    assert!(while_stuck.load(Ordering::SeqCst), "the valves were stopped while the loop was still stuck");
+    let stalled_at = heartbeat.cycles();
+    stuck.store(false, Ordering::SeqCst);
+    wait_for("the loop to run again", &|| heartbeat.cycles() > stalled_at + 100);
+
+    let mut last = None;
+    while let Some(sample) = ports.telemetry.pop() {
+        last = Some(sample);
+    }
+    let sample = last.expect("telemetry after the stall");
+    for f in &sample.finger[..config.fingers.len()] {
+        assert_ne!(f.faults & fault::LOOP_STALLED, 0, "{f:?}");
+        assert_eq!((f.mode, f.k1, f.k2), (mode::FAULTED, 0, 1), "{f:?}");
+    }
+    assert_eq!(heartbeat.trips(), 1, "one stall, one trip");
+    stop.store(true, Ordering::Relaxed);
+    supervisor.join().unwrap();
+    looping.join().unwrap();
+}
