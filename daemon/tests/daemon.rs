@@ -417,3 +417,79 @@ fn under_systemd_the_daemon_says_ready_and_pings_the_watchdog_while_its_loop_cyc
     }
     assert!(stopping, "STOPPING=1 at SIGTERM");
 }
+
+/// Files of an instance in iceoryx2's directories (nodes and services, under its root path).
+fn iceoryx_files(instance: &str) -> usize {
+    fn count(dir: &std::path::Path, prefix: &str) -> usize {
+        let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+        entries
+            .flatten()
+            .map(|entry| {
+                let path = entry.path();
+                let own = usize::from(entry.file_name().to_string_lossy().contains(prefix));
+                if path.is_dir() { own + count(&path, prefix) } else { own }
+            })
+            .sum()
+    }
+    let config = softfinger_shared::iceoryx_config(instance).unwrap();
+    let root = config.global.root_path().to_string();
+    count(std::path::Path::new(&root), &format!("sf_{instance}_"))
+}
+
+#[test]
+fn the_daemon_removes_what_killed_clients_leave_while_it_runs() {
+    let daemon = Daemon::start("leftovers");
+    daemon.connect();
+    let before = iceoryx_files(&daemon.instance);
+    // Six rounds of ten clients (the daemon serves at most 16 status subscribers at once), each
+    // connected, then SIGKILLed.
+    let mut with_clients = 0;
+    for _ in 0..6 {
+        let mut clients: Vec<_> = (0..10)
+            .map(|_| {
+                Command::new(std::env::current_exe().unwrap())
+                    .args(["--exact", "connected_client_process", "--ignored", "--nocapture"])
+                    .env(STREAM_INSTANCE, &daemon.instance)
+                    .stdout(Stdio::piped())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .expect("a client process starts")
+            })
+            .collect();
+        for client in &mut clients {
+            // The test harness prints its own lines first.
+            let stdout = std::io::BufReader::new(client.stdout.take().unwrap());
+            let mut said = std::io::BufRead::lines(stdout).take(4).map_while(Result::ok);
+            assert!(said.any(|line| line == "connected"), "a client did not connect");
+        }
+        with_clients = with_clients.max(iceoryx_files(&daemon.instance));
+        for client in &mut clients {
+            client.kill().unwrap();
+            client.wait().unwrap();
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut left = iceoryx_files(&daemon.instance);
+    while left > before + 3 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(200));
+        left = iceoryx_files(&daemon.instance);
+    }
+    eprintln!(
+        "iceoryx2 files: {before} with the daemon, {with_clients} with 60 clients, {left} after they were killed"
+    );
+    assert!(with_clients > before + 10, "the clients had files of their own ({with_clients} vs {before})");
+    assert!(left <= before + 3, "{left} files left 20 s after 60 clients were killed (daemon alone: {before})");
+}
+
+/// Not a test of its own (hence ignored): a client that connects, says so, and waits to be killed.
+#[test]
+#[ignore = "helper process of the_daemon_removes_what_killed_clients_leave_while_it_runs"]
+fn connected_client_process() {
+    let instance =
+        std::env::var(STREAM_INSTANCE).expect("run by the_daemon_removes_what_killed_clients_leave_while_it_runs");
+    let _hand = Hand::connect(&instance).unwrap();
+    println!("connected");
+    loop {
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}

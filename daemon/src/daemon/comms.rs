@@ -37,6 +37,9 @@ pub struct Ports {
     events: Notifier<ipc::Service>,
 }
 
+/// How often the comms thread removes what dead clients left behind.
+const STALE_CLEANUP_NS: u64 = 5_000_000_000;
+
 /// Removes what dead processes (a SIGKILLed daemon or client) of this instance left behind.
 fn remove_stale_resources(config: &iceoryx2::config::Config) {
     let _ = Node::<ipc::Service>::list(config, |state| {
@@ -185,6 +188,7 @@ pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBo
     let mut counters = CommsCounters::default();
     let mut last_status_ns = 0;
     let mut last_stats_log_ns = clock.now_ns();
+    let mut last_cleanup_ns = clock.now_ns();
     let mut owners = [0u64; MAX_FINGERS];
     let mut faults = [0u32; MAX_FINGERS];
     let mut modes = [0u8; MAX_FINGERS];
@@ -275,6 +279,11 @@ pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBo
                     counters.send_errors += 1;
                 }
             }
+        }
+        if now.saturating_sub(last_cleanup_ns) >= STALE_CLEANUP_NS {
+            // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
+            last_cleanup_ns = now;
+            remove_stale_resources(ports.node.config());
         }
         if now.saturating_sub(last_stats_log_ns) >= 10_000_000_000 {
             last_stats_log_ns = now;

@@ -1,8 +1,9 @@
 //! `fingerd run`: the backend the configuration names, the loop thread, the comms thread (this
-//! one) and the shutdown. SIGTERM and SIGINT raise a flag; the comms thread sees it within a
+//! one) and the shutdown. SIGTERM and SIGINT raise a flag (signal-hook); the comms thread sees it within a
 //! millisecond, the loop vents every finger (on hardware: for `hardware.shutdown_vent_ms`, then the
 //! lines go to their shutdown values), and the daemon exits 0.
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use softfinger_shared::{FingerName, FingerStatus, mode};
@@ -18,33 +19,46 @@ use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::hand_loop::{HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
 
-static SIGNALLED: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: nix::libc::c_int) {
-    SIGNALLED.store(true, Ordering::Relaxed);
+/// SIGTERM and SIGINT raise a flag (signal-hook) while `run` runs; dropping this unregisters them.
+struct StopSignals {
+    raised: Arc<AtomicBool>,
+    registered: Vec<signal_hook::SigId>,
 }
 
-fn install_signal_handlers() -> Result<(), String> {
-    use nix::sys::signal::{SaFlags, SigAction, SigHandler, SigSet, Signal, sigaction};
-    let action = SigAction::new(SigHandler::Handler(on_signal), SaFlags::empty(), SigSet::empty());
-    for signal in [Signal::SIGTERM, Signal::SIGINT] {
-        // Safety: the handler only stores to an atomic, which is async-signal-safe.
-        unsafe { sigaction(signal, &action) }.map_err(|e| format!("installing the {signal} handler: {}", e.desc()))?;
+impl StopSignals {
+    fn register() -> Result<Self, String> {
+        let raised = Arc::new(AtomicBool::new(false));
+        let registered = [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT]
+            .into_iter()
+            .map(|signal| {
+                signal_hook::flag::register(signal, Arc::clone(&raised))
+                    .map_err(|e| format!("installing the handler of signal {signal}: {e}"))
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self { raised, registered })
     }
-    Ok(())
+}
+
+impl Drop for StopSignals {
+    fn drop(&mut self) {
+        for id in self.registered.drain(..) {
+            signal_hook::low_level::unregister(id);
+        }
+    }
 }
 
 /// Runs the hand of `config` on its backend under `instance` until SIGTERM or SIGINT.
 pub fn run(config: &Config, instance: &str) -> Result<(), String> {
-    install_signal_handlers()?;
+    let signals = StopSignals::register()?;
+    let stop = &signals.raised;
     match config.hardware.backend {
         BackendKind::Sim => {
-            serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO)
+            serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO, stop)
         }
         BackendKind::Hardware => {
             let backend = HardwareHand::open(config)?;
             let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);
-            serve(config, instance, backend, "the hardware backend", vent)
+            serve(config, instance, backend, "the hardware backend", vent, stop)
         }
     }
 }
@@ -57,6 +71,7 @@ fn serve<B: Backend + Send + 'static>(
     backend: B,
     backend_name: &str,
     shutdown_vent: std::time::Duration,
+    signalled: &AtomicBool,
 ) -> Result<(), String> {
     let period_s = config.period_s();
     let supply = config.supply.pressure_kpa;
@@ -78,7 +93,7 @@ fn serve<B: Backend + Send + 'static>(
         RealTimeSettings { priority: config.control_loop.priority, cpu: config.control_loop.cpu, lock_memory: true };
     let (report_tx, report_rx) = std::sync::mpsc::channel();
     let period_ns = (period_s * 1e9).round() as u64;
-    let loop_stop = std::sync::Arc::clone(&stop);
+    let loop_stop = Arc::clone(&stop);
     let loop_thread = std::thread::Builder::new()
         .name("fingerd-loop".into())
         .spawn(move || {
@@ -141,10 +156,10 @@ fn serve<B: Backend + Send + 'static>(
     );
     let (log, housekeeper) = housekeeping::spawn().map_err(|e| format!("starting the housekeeping thread: {e}"))?;
     let supervisor = Supervisor {
-        heartbeat: std::sync::Arc::clone(&heartbeat),
+        heartbeat: Arc::clone(&heartbeat),
         emergency,
         stall: std::time::Duration::from_secs_f64(config.control_loop.stall_ms * 1e-3),
-        stop: std::sync::Arc::clone(&stop),
+        stop: Arc::clone(&stop),
     }
     .spawn()
     .map_err(|e| format!("starting the supervisor thread: {e}"))?;
@@ -159,7 +174,7 @@ fn serve<B: Backend + Send + 'static>(
         log: &log,
         heartbeat: &heartbeat,
     };
-    let counters = comms::serve(&ports, hand, &clock, &SIGNALLED);
+    let counters = comms::serve(&ports, hand, &clock, signalled);
     supervisor::notify_stopping();
     drop(log);
     let _ = housekeeper.join();

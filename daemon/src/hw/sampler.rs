@@ -5,7 +5,7 @@
 //! nothing; a slot that stops advancing is a fault of its own (stale).
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 
 use softfinger_shared::fault;
@@ -23,26 +23,29 @@ pub trait AdcDevice: Send {
     fn sweep(&mut self, volts: &mut [f64]) -> std::io::Result<()>;
 }
 
-/// The newest reading of one finger's sensor.
+/// The newest reading of one finger's sensor. The pressure and its fault bits travel in one
+/// atomic word, so that a reader never pairs a pressure with another reading's faults: the
+/// pressure as an f32 (0.06 Pa steps at 1 MPa, far below any ADC's), the faults beside it.
 #[derive(Debug, Default)]
 pub struct SampleSlot {
-    pressure_bits: AtomicU64,
-    faults: AtomicU32,
+    reading: AtomicU64,
     /// Readings published so far (0: none yet, still zeroing).
     sequence: AtomicU64,
 }
 
 impl SampleSlot {
     fn publish(&self, pressure_pa: f64, faults: u32) {
-        self.pressure_bits.store(pressure_pa.to_bits(), Ordering::Relaxed);
-        self.faults.store(faults, Ordering::Relaxed);
+        let word = (u64::from((pressure_pa as f32).to_bits()) << 32) | u64::from(faults);
+        self.reading.store(word, Ordering::Relaxed);
         self.sequence.fetch_add(1, Ordering::Release);
     }
 
-    /// (sequence, gauge Pa, fault bits) of the newest reading.
+    /// (sequence, gauge Pa, fault bits) of the newest reading; the pressure and the faults are
+    /// always of one reading (the sequence may lag it by one publish).
     pub fn load(&self) -> (u64, f64, u32) {
         let sequence = self.sequence.load(Ordering::Acquire);
-        (sequence, f64::from_bits(self.pressure_bits.load(Ordering::Relaxed)), self.faults.load(Ordering::Relaxed))
+        let word = self.reading.load(Ordering::Relaxed);
+        (sequence, f64::from(f32::from_bits((word >> 32) as u32)), word as u32)
     }
 }
 
@@ -175,6 +178,32 @@ impl PressureInputs for SampledPressures {
 mod tests {
     use super::*;
     use crate::hw::pressure_sensor::Transfer;
+
+    #[test]
+    fn a_reading_and_its_faults_are_never_torn_apart() {
+        let slot = Arc::new(SampleSlot::default());
+        let writer_slot = Arc::clone(&slot);
+        let writer = std::thread::spawn(move || {
+            for k in 1..200_000u32 {
+                // Each reading's faults say which reading it is; a NaN now and then, as a fault.
+                let pressure = if k % 97 == 0 { f64::NAN } else { f64::from(k) };
+                writer_slot.publish(pressure, k);
+            }
+        });
+        let mut checked = 0;
+        while !writer.is_finished() {
+            let (_, pressure, faults) = slot.load();
+            if faults != 0 {
+                let expected = if faults % 97 == 0 { f64::NAN } else { f64::from(faults) };
+                assert!(pressure == expected || (pressure.is_nan() && expected.is_nan()), "{pressure} with {faults}");
+                checked += 1;
+            }
+        }
+        writer.join().unwrap();
+        assert!(checked > 0);
+        let (sequence, pressure, faults) = slot.load();
+        assert_eq!((sequence, pressure, faults), (199_999, 199_999.0, 199_999));
+    }
 
     const TRANSFER: Transfer =
         Transfer { volts_at_zero: 0.5, volts_at_full: 4.5, range_pa: 1e6, divider: 1.0, tolerance_v: 0.2 };
