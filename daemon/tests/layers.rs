@@ -1,6 +1,5 @@
 //! The layer rule of `docs/architecture.md`, checked: every `use crate::…` (and `crate::…` path) in
-//! the library's code outside its tests names a module of its own layer or of one below. The
-//! exceptions still to be removed are listed here by file, so that none is added unnoticed.
+//! the library's code outside its tests names a module of its own layer or of one below.
 
 use std::path::Path;
 
@@ -15,12 +14,6 @@ const LAYERS: &[&[&str]] = &[
     &["config"],
     &["sim", "commission"],
     &["daemon"],
-];
-
-/// Upward imports that remain, each with why, until they are removed.
-const EXCEPTIONS: &[(&str, &str)] = &[
-    // The hardware hand is built from the whole configuration; it should take a spec of its own.
-    ("hw/hardware_hand.rs", "config"),
 ];
 
 /// The layer of a module path such as `sim::plant::SimHand` or `config`.
@@ -90,8 +83,7 @@ fn layers_only_look_down() {
             for used in crate_paths(line) {
                 let Some(layer) = layer_of(&used) else { continue };
                 checked += 1;
-                let excused = EXCEPTIONS.iter().any(|(f, m)| *f == name && used.starts_with(m));
-                if layer > own && !excused {
+                if layer > own {
                     violations.push(format!(
                         "{name}:{}: {module} (layer {own}) uses crate::{used} (layer {layer})",
                         number + 1
@@ -102,17 +94,4 @@ fn layers_only_look_down() {
     }
     assert!(checked > 100, "the check saw only {checked} imports");
     assert!(violations.is_empty(), "imports that run up a layer:\n{}", violations.join("\n"));
-}
-
-#[test]
-fn the_exceptions_are_still_needed() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    for (file, module) in EXCEPTIONS {
-        let text = std::fs::read_to_string(src.join(file)).unwrap();
-        let code = text.split("#[cfg(test)]").next().unwrap();
-        assert!(
-            code.lines().flat_map(crate_paths).any(|used| used.starts_with(module)),
-            "{file} no longer uses crate::{module}: remove its exception"
-        );
-    }
 }

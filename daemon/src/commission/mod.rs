@@ -198,7 +198,8 @@ pub fn commission_simulated(config: &Config, finger: &FingerConfig, seed: u64) -
 /// Commissions finger `finger` of `config` on the real valves and sensor (the daemon stopped), one
 /// period of the loop's rate at a time; the other fingers are held vented.
 pub fn commission_hardware(config: &Config, finger: &FingerConfig) -> Result<Identified, CommissionError> {
-    let mut hand = crate::hw::hardware_hand::HardwareHand::open(config).map_err(CommissionError::Hardware)?;
+    let spec = config.hand_spec().map_err(CommissionError::Hardware)?;
+    let mut hand = crate::hw::hardware_hand::HardwareHand::open(&spec).map_err(CommissionError::Hardware)?;
     let index = config.fingers.iter().position(|f| f.name == finger.name).unwrap_or(0);
     let supply = config.supply.pressure_kpa;
     let period = config.period_s();

@@ -56,7 +56,7 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
             serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO, stop)
         }
         BackendKind::Hardware => {
-            let backend = HardwareHand::open(config)?;
+            let backend = HardwareHand::open(&config.hand_spec()?)?;
             let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);
             serve(config, instance, backend, "the hardware backend", vent, stop)
         }

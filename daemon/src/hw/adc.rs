@@ -82,6 +82,15 @@ pub fn swap_word(word: u16) -> u16 {
     word.swap_bytes()
 }
 
+/// The shortest time one sweep over `channels` channels takes, s: the pacing `min_sweep_s`, or an
+/// ADS1x15's own conversions (its multiplexer costs one per channel), with 10 % to spare.
+pub fn shortest_sweep_s(min_sweep_s: f64, ads: Option<Ads1x15>, channels: usize) -> f64 {
+    match ads {
+        Some(ads) => min_sweep_s.max(1.1 * channels as f64 / ads.samples_per_s()),
+        None => min_sweep_s,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,15 +6,77 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::config::{AdcConfig, Config, ShutdownValves};
+use crate::hw::adc::{Ads1x15, Mcp320x, shortest_sweep_s};
 use crate::hw::ads1x15_i2c::Ads1x15I2c;
 use crate::hw::gpio_valves::{FingerValveLines, GpioValveBank};
 use crate::hw::mcp320x_spi::Mcp320xSpi;
-use crate::hw::pressure_sensor::SensorChannel;
+use crate::hw::pressure_sensor::{SensorChannel, Transfer};
 use crate::hw::sampler::{AdcDevice, SampleSlot, SampledChannel, SampledPressures, Sampler};
-use crate::interface::ValveCommand;
-use crate::interface::{Backend, HardwareError, PressureInputs, ValveBank};
-use crate::units::kpa_to_pa;
+use crate::interface::{Backend, HardwareError, PressureInputs, ValveBank, ValveCommand};
+
+/// What a hardware hand is opened from, in the drivers' own terms (the configuration builds it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandSpec {
+    /// What the valve lines are set to when requested and when the hand is dropped.
+    pub shutdown: ValveCommand,
+    /// How long every finger vents at start before the sensors' zeros are taken.
+    pub zero_settle: Duration,
+    /// Conversions averaged into each sensor's zero.
+    pub zero_samples: u32,
+    /// A zero further than this from 0 is a fault, Pa.
+    pub max_zero_pa: f64,
+    /// The very same conversion for this long is a stuck sensor, s.
+    pub stuck_s: f64,
+    /// No new conversion for this long is a stale sensor, s.
+    pub stale_s: f64,
+    /// SCHED_FIFO priority and CPU of the sampler threads.
+    pub sampler_priority: u8,
+    pub sampler_cpu: Option<usize>,
+    /// The loop's period, s (the sensors count staleness in reads).
+    pub period_s: f64,
+    pub adcs: Vec<AdcSpec>,
+    /// One per finger, in the loop's order.
+    pub fingers: Vec<FingerWiring>,
+}
+
+/// One pressure ADC.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdcSpec {
+    /// What fingers' sensors call it.
+    pub name: String,
+    pub chip: AdcChip,
+    /// `/dev/spidevB.C` or `/dev/i2c-N`.
+    pub device: String,
+    /// The shortest time between the starts of two sweeps, s.
+    pub min_sweep_s: f64,
+}
+
+/// Which converter, and what its driver needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AdcChip {
+    Mcp320x { chip: Mcp320x, speed_hz: u32, vref_v: f64 },
+    Ads1x15 { chip: Ads1x15, address: u16 },
+}
+
+impl AdcSpec {
+    /// The shortest time one sweep over `channels` channels takes, s: the pacing, or an ADS1x15's
+    /// own conversions (its multiplexer costs one per channel).
+    pub fn sweep_s(&self, channels: usize) -> f64 {
+        let ads = match self.chip {
+            AdcChip::Ads1x15 { chip, .. } => Some(chip),
+            AdcChip::Mcp320x { .. } => None,
+        };
+        shortest_sweep_s(self.min_sweep_s, ads, channels)
+    }
+}
+
+/// A finger's valve lines and pressure sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FingerWiring {
+    pub valves: FingerValveLines,
+    /// The ADC (by name) and channel of its sensor, and the sensor's transfer.
+    pub sensor: (String, u8, Transfer),
+}
 
 /// Valves, sensors and their samplers (dropped in this order).
 pub struct HardwareHand {
@@ -23,93 +85,69 @@ pub struct HardwareHand {
     _samplers: Vec<Sampler>,
 }
 
-fn open_adc(adc: &AdcConfig, channels: &[u8]) -> Result<Box<dyn AdcDevice>, String> {
+fn open_adc(adc: &AdcSpec, channels: &[u8]) -> Result<Box<dyn AdcDevice>, String> {
     let at = format!("ADC {:?}", adc.name);
-    if let Some(mcp) = adc.kind.mcp() {
-        let device =
-            Mcp320xSpi::open(&adc.device, mcp, adc.speed_hz, adc.vref_v, channels).map_err(|e| format!("{at}: {e}"))?;
-        return Ok(Box::new(device));
-    }
-    let ads = adc.kind.ads().ok_or_else(|| format!("{at}: not an SPI or I2C ADC"))?;
-    let address = adc.address.ok_or_else(|| format!("{at}: no I2C address"))?;
-    let device = Ads1x15I2c::open(&adc.device, address, ads, channels).map_err(|e| format!("{at}: {e}"))?;
-    Ok(Box::new(device))
+    Ok(match adc.chip {
+        AdcChip::Mcp320x { chip, speed_hz, vref_v } => {
+            Box::new(Mcp320xSpi::open(&adc.device, chip, speed_hz, vref_v, channels).map_err(|e| format!("{at}: {e}"))?)
+        }
+        AdcChip::Ads1x15 { chip, address } => {
+            Box::new(Ads1x15I2c::open(&adc.device, address, chip, channels).map_err(|e| format!("{at}: {e}"))?)
+        }
+    })
 }
 
 impl HardwareHand {
-    /// Opens the hand of a validated hardware configuration; errors name the finger and device.
-    pub fn open(config: &Config) -> Result<Self, String> {
-        let h = &config.hardware;
-        let shutdown = match h.shutdown {
-            ShutdownValves::Vent => ValveCommand::Vent,
-            ShutdownValves::Closed => ValveCommand::Hold,
-        };
-        let lines = config
-            .fingers
-            .iter()
-            .map(|f| {
-                let v = f.valves.as_ref().ok_or_else(|| format!("finger {}: no [finger.valves]", f.name))?;
-                Ok(FingerValveLines {
-                    finger: f.name.clone(),
-                    chip: v.chip.clone(),
-                    k1: v.k1.clone(),
-                    k2: v.k2.clone(),
-                })
-            })
-            .collect::<Result<Vec<_>, String>>()?;
-        let mut valves = GpioValveBank::open(&lines, shutdown, "fingerd")?;
-        let n = config.fingers.len();
+    /// Opens the hand of a spec; errors name the finger and device.
+    pub fn open(spec: &HandSpec) -> Result<Self, String> {
+        let lines: Vec<FingerValveLines> = spec.fingers.iter().map(|f| f.valves.clone()).collect();
+        let mut valves = GpioValveBank::open(&lines, spec.shutdown, "fingerd")?;
+        let n = spec.fingers.len();
         valves.write(&vec![ValveCommand::Vent; n]).map_err(|e| format!("venting every finger at start: {e}"))?;
-        std::thread::sleep(Duration::from_secs_f64(h.zero_settle_ms * 1e-3));
+        std::thread::sleep(spec.zero_settle);
 
         let slots: Arc<[SampleSlot]> = (0..n).map(|_| SampleSlot::default()).collect();
         let mut samplers = Vec::new();
         let mut longest_zero_s: f64 = 0.0;
-        for adc in &h.adcs {
-            let fingers: Vec<usize> =
-                (0..n).filter(|&i| config.fingers[i].sensor.as_ref().is_some_and(|s| s.adc == adc.name)).collect();
+        for adc in &spec.adcs {
+            let fingers: Vec<usize> = (0..n).filter(|&i| spec.fingers[i].sensor.0 == adc.name).collect();
             if fingers.is_empty() {
                 continue;
             }
-            let sensors: Vec<_> =
-                fingers.iter().map(|&i| config.fingers[i].sensor.as_ref().expect("filtered")).collect();
-            let channels: Vec<u8> = sensors.iter().map(|s| s.channel).collect();
+            let channels: Vec<u8> = fingers.iter().map(|&i| spec.fingers[i].sensor.1).collect();
             let device = open_adc(adc, &channels)?;
             let sweep_s = adc.sweep_s(channels.len());
-            longest_zero_s = longest_zero_s.max(sweep_s * f64::from(h.zero_samples));
-            let stuck_after = (h.stuck_ms * 1e-3 / sweep_s).ceil().max(2.0) as u32;
+            longest_zero_s = longest_zero_s.max(sweep_s * f64::from(spec.zero_samples));
+            let stuck_after = (spec.stuck_s / sweep_s).ceil().max(2.0) as u32;
             let sampled = fingers
                 .iter()
-                .zip(&sensors)
-                .map(|(&slot, sensor)| SampledChannel {
+                .map(|&slot| SampledChannel {
                     slot,
                     sensor: SensorChannel::new(
-                        sensor.transfer(),
-                        h.zero_samples,
-                        kpa_to_pa(h.max_zero_kpa),
+                        spec.fingers[slot].sensor.2,
+                        spec.zero_samples,
+                        spec.max_zero_pa,
                         stuck_after,
                     ),
                 })
                 .collect();
-            let min_sweep_ns = (1e9 / adc.sample_hz) as u64;
             samplers.push(Sampler::spawn(
                 adc.name.clone(),
                 device,
                 sampled,
                 Arc::clone(&slots),
-                min_sweep_ns,
-                (h.sampler_priority, h.sampler_cpu),
+                (adc.min_sweep_s * 1e9) as u64,
+                (spec.sampler_priority, spec.sampler_cpu),
             )?);
         }
-        let period_ms = 1e3 / config.control_loop.rate_hz;
-        let stale_after_reads = (h.stale_ms / period_ms).ceil().max(1.0) as u32;
+        let stale_after_reads = (spec.stale_s / spec.period_s).ceil().max(1.0) as u32;
         let pressures = SampledPressures::new(slots, stale_after_reads);
 
         let deadline = Instant::now() + Duration::from_secs_f64(2.0 + 3.0 * longest_zero_s);
         while !pressures.waiting().is_empty() && Instant::now() < deadline {
             std::thread::sleep(Duration::from_millis(1));
         }
-        let waiting: Vec<&str> = pressures.waiting().iter().map(|&i| config.fingers[i].name.as_str()).collect();
+        let waiting: Vec<&str> = pressures.waiting().iter().map(|&i| spec.fingers[i].valves.finger.as_str()).collect();
         if !waiting.is_empty() {
             return Err(format!("no pressure reading from finger(s) {waiting:?} at start: is the ADC converting?"));
         }

@@ -184,7 +184,7 @@ fn a_sensor_fault_vents_its_finger_on_the_lines() {
             }
         })
     };
-    let backend = HardwareHand::open(&config).unwrap();
+    let backend = HardwareHand::open(&config.hand_spec().unwrap()).unwrap();
     let fingers = config
         .fingers
         .iter()
