@@ -8,6 +8,7 @@
 //! - [`config`]: the configuration file; [`calibrate`]: fitting a finger's angle map;
 //!   [`commission`]: identifying a finger's valves and chamber on its backend.
 
+pub mod assemble;
 pub mod calibrate;
 pub mod commission;
 pub mod config;

@@ -12,7 +12,7 @@ const LAYERS: &[&[&str]] = &[
     &["rt"],
     &["sim::plant", "hw"],
     &["config"],
-    &["sim", "commission"],
+    &["sim", "commission", "assemble"],
     &["daemon"],
 ];
 

@@ -8,10 +8,8 @@ use serde::Deserialize;
 use super::validate::positive;
 use super::{Config, FingerConfig};
 use crate::hw::adc::{Ads1x15, Mcp320x};
-use crate::hw::gpio_valves::{FingerValveLines, LineId};
-use crate::hw::hardware_hand::{AdcChip, AdcSpec, FingerWiring, HandSpec};
+use crate::hw::gpio_valves::LineId;
 use crate::hw::pressure_sensor::Transfer;
-use crate::interface::ValveCommand;
 use crate::units::kpa_to_pa;
 
 type Failure = (String, String);
@@ -217,62 +215,6 @@ impl SensorConfig {
 }
 
 impl Config {
-    /// What the hardware hand is opened from; an error names a finger that is not wired (a
-    /// validated hardware configuration has none).
-    pub fn hand_spec(&self) -> Result<HandSpec, String> {
-        let h = &self.hardware;
-        let adcs = h
-            .adcs
-            .iter()
-            .map(|adc| {
-                let chip = match (adc.kind.mcp(), adc.kind.ads(), adc.address) {
-                    (Some(chip), _, _) => AdcChip::Mcp320x { chip, speed_hz: adc.speed_hz, vref_v: adc.vref_v },
-                    (None, Some(chip), Some(address)) => AdcChip::Ads1x15 { chip, address },
-                    _ => return Err(format!("ADC {:?}: an I2C ADC needs its address", adc.name)),
-                };
-                Ok(AdcSpec {
-                    name: adc.name.clone(),
-                    chip,
-                    device: adc.device.clone(),
-                    min_sweep_s: 1.0 / adc.sample_hz,
-                })
-            })
-            .collect::<Result<_, String>>()?;
-        let fingers = self
-            .fingers
-            .iter()
-            .map(|f| {
-                let v = f.valves.as_ref().ok_or_else(|| format!("finger {}: no [finger.valves]", f.name))?;
-                let sensor = f.sensor.as_ref().ok_or_else(|| format!("finger {}: no [finger.sensor]", f.name))?;
-                Ok(FingerWiring {
-                    valves: FingerValveLines {
-                        finger: f.name.clone(),
-                        chip: v.chip.clone(),
-                        k1: v.k1.clone(),
-                        k2: v.k2.clone(),
-                    },
-                    sensor: (sensor.adc.clone(), sensor.channel, sensor.transfer()),
-                })
-            })
-            .collect::<Result<_, String>>()?;
-        Ok(HandSpec {
-            shutdown: match h.shutdown {
-                ShutdownValves::Vent => ValveCommand::Vent,
-                ShutdownValves::Closed => ValveCommand::Hold,
-            },
-            zero_settle: std::time::Duration::from_secs_f64(h.zero_settle_ms * 1e-3),
-            zero_samples: h.zero_samples,
-            max_zero_pa: kpa_to_pa(h.max_zero_kpa),
-            stuck_s: h.stuck_ms * 1e-3,
-            stale_s: h.stale_ms * 1e-3,
-            sampler_priority: h.sampler_priority,
-            sampler_cpu: h.sampler_cpu,
-            period_s: self.period_s(),
-            adcs,
-            fingers,
-        })
-    }
-
     /// The ADC of that name.
     pub fn adc(&self, name: &str) -> Option<&AdcConfig> {
         self.hardware.adcs.iter().find(|a| a.name == name)

@@ -1,7 +1,6 @@
 //! The configuration file: its schema (every key documented in `config/README.md`), parsing with
 //! unknown keys refused, and validation that names the offending key and its line.
 
-mod build;
 mod finger_defaults;
 mod hardware;
 mod plant;
@@ -11,11 +10,11 @@ mod validate;
 use serde::Deserialize;
 
 use crate::control::input_shaper::ShaperKind;
+use crate::model::angle_map::AngleMap;
 use crate::rt::hand_loop::SafeAction;
 use crate::toml_input::{InputError, Source, read_file};
 use schema::{Range, config_table};
 
-pub use build::ControllerKind;
 pub use finger_defaults::FingerDefaults;
 pub use hardware::{AdcConfig, AdcKind, BackendKind, HardwareConfig, SensorConfig, ShutdownValves, ValvesConfig};
 pub use plant::{PlantConfig, PlantOverrides};
@@ -23,6 +22,26 @@ pub use plant::{PlantConfig, PlantOverrides};
 /// The simulated finger of `config/sim.toml`, built in: what `fingerd simulate` uses without
 /// `--config`.
 pub const SIM_CONFIG: &str = include_str!("../../../config/sim.toml");
+
+/// Which pressure law runs a finger.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// Adaptive sliding mode with an extended state observer.
+    AsmcEso,
+    /// The hysteresis baseline of open-source pneumatic boards.
+    Hysteresis,
+}
+
+impl ControllerKind {
+    /// The name used in configurations, flags and outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::AsmcEso => "asmc-eso",
+            Self::Hysteresis => "hysteresis",
+        }
+    }
+}
 
 /// A whole configuration.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -223,6 +242,16 @@ config_table! {
 }
 
 impl Config {
+    /// Control period, s.
+    pub fn period_s(&self) -> f64 {
+        1.0 / self.control_loop.rate_hz
+    }
+
+    /// The plant of a finger: `[plant]` with the finger's `[finger.plant]`.
+    pub fn finger_plant(&self, finger: &FingerConfig) -> PlantConfig {
+        self.plant.with(&finger.plant)
+    }
+
     /// Parses and validates a configuration; `source_name` names it in errors (a file path).
     pub fn parse(text: &str, source_name: &str) -> Result<Self, InputError> {
         let source = Source::new(text, source_name);
@@ -261,5 +290,13 @@ impl Config {
                 format!("no finger named {name:?}; the configuration has {names:?}")
             }),
         }
+    }
+}
+
+impl FingerConfig {
+    /// The finger's calibrated angle map (validated with the configuration).
+    pub fn angle_map(&self) -> AngleMap {
+        let c = &self.calibration;
+        AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa).expect("calibration validated with the configuration")
     }
 }

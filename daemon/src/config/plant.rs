@@ -9,12 +9,6 @@ use super::CalibrationConfig;
 use super::schema::{Range, config_table};
 use super::validate::{Failure, within};
 use crate::model::angle_map::AngleMap;
-use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
-use crate::model::finger::FingerDynamics;
-use crate::model::sensor::SensorModel;
-use crate::model::valve_flow::{IsoValve, ValvePair};
-use crate::sim::plant::FingerPlantParams;
-use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
 
 /// Declares the plant's keys once (`config_table!`): `PlantConfig` (every key, with its default and
 /// range), `PlantOverrides` (every key optional) and the merge of the two.
@@ -108,48 +102,6 @@ impl PlantConfig {
             self.angle_mu2.unwrap_or(calibration.mu2),
             self.angle_dead_zone_mpa.unwrap_or(calibration.dead_zone_mpa),
         )
-    }
-
-    /// The physical truth of one simulated finger at a supply pressure (kPa gauge); `map` is its
-    /// true angle map.
-    pub fn finger_params(&self, map: AngleMap, supply_kpa: f64) -> FingerPlantParams {
-        let chamber_area = std::f64::consts::PI * mm_to_m(self.chamber_diameter_mm / 2.0).powi(2);
-        let body_area = std::f64::consts::PI * mm_to_m(self.body_diameter_mm / 2.0).powi(2) - chamber_area;
-        let geometry = ChamberGeometry {
-            dead_volume: ml_to_m3(self.dead_volume_ml),
-            chamber_area,
-            chamber_length: mm_to_m(self.chamber_length_mm),
-            body_area,
-            young_modulus: mpa_to_pa(self.young_modulus_mpa),
-        };
-        let gas = Gas {
-            polytropic_k: self.polytropic_k,
-            gas_constant: AIR_GAS_CONSTANT,
-            temperature_k: self.gas_temperature_k,
-        };
-        let valve = IsoValve { conductance: self.valve_conductance, critical_ratio: self.valve_critical_ratio };
-        FingerPlantParams {
-            chamber: Chamber { geometry, gas },
-            valves: ValvePair {
-                inlet: valve,
-                outlet: valve,
-                supply_pa: kpa_to_pa(supply_kpa),
-                temperature_k: self.gas_temperature_k,
-            },
-            valve_delay_s: self.valve_delay_ms * 1e-3,
-            valve_min_on_s: self.valve_min_on_ms * 1e-3,
-            dynamics: FingerDynamics {
-                natural_frequency: 2.0 * std::f64::consts::PI * self.finger_natural_hz,
-                damping: self.finger_damping,
-            },
-            map,
-            sensor: SensorModel {
-                bits: self.sensor_bits,
-                full_scale_pa: kpa_to_pa(self.sensor_full_scale_kpa),
-                noise_std_pa: kpa_to_pa(self.sensor_noise_kpa),
-            },
-            step_s: self.step_us * 1e-6,
-        }
     }
 
     /// Checks every key but the angle map; `key` names a key for the error (`plant.…` or

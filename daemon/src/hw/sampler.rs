@@ -182,27 +182,30 @@ mod tests {
     #[test]
     fn a_reading_and_its_faults_are_never_torn_apart() {
         let slot = Arc::new(SampleSlot::default());
-        let writer_slot = Arc::clone(&slot);
+        let done = Arc::new(AtomicBool::new(false));
+        let (writer_slot, writer_done) = (Arc::clone(&slot), Arc::clone(&done));
         let writer = std::thread::spawn(move || {
-            for k in 1..200_000u32 {
-                // Each reading's faults say which reading it is; a NaN now and then, as a fault.
-                let pressure = if k % 97 == 0 { f64::NAN } else { f64::from(k) };
-                writer_slot.publish(pressure, k);
+            let mut k = 0u32;
+            // Each reading's faults say which reading it is; a NaN now and then, as a fault.
+            while !writer_done.load(Ordering::Relaxed) && k < u32::MAX {
+                k += 1;
+                writer_slot.publish(if k % 97 == 0 { f64::NAN } else { f64::from(k % 1_000_000) }, k);
             }
+            k
         });
         let mut checked = 0;
-        while !writer.is_finished() {
+        while checked < 100_000 {
             let (_, pressure, faults) = slot.load();
             if faults != 0 {
-                let expected = if faults % 97 == 0 { f64::NAN } else { f64::from(faults) };
+                let expected = if faults % 97 == 0 { f64::NAN } else { f64::from(faults % 1_000_000) };
                 assert!(pressure == expected || (pressure.is_nan() && expected.is_nan()), "{pressure} with {faults}");
                 checked += 1;
             }
         }
-        writer.join().unwrap();
-        assert!(checked > 0);
-        let (sequence, pressure, faults) = slot.load();
-        assert_eq!((sequence, pressure, faults), (199_999, 199_999.0, 199_999));
+        done.store(true, Ordering::Relaxed);
+        let last = writer.join().unwrap();
+        let (sequence, _, faults) = slot.load();
+        assert_eq!((sequence, faults), (u64::from(last), last), "the newest reading, counted");
     }
 
     const TRANSFER: Transfer =

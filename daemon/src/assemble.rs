@@ -1,44 +1,80 @@
-//! Turns a validated configuration into the controller and the simulated plant of a finger.
+//! Builds the running objects from a validated configuration: each finger's controller, the
+//! simulated plant (the physics of `[plant]` for each finger) and the hardware hand's spec. The configuration itself is data and
+//! its checks; this is where it becomes controllers and plants.
 
-use serde::Deserialize;
-
-use super::{Config, FingerConfig, PlantConfig};
+use crate::config::{Config, ControllerKind, FingerConfig, PlantConfig, ShutdownValves};
 use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
 use crate::control::finger_controller::{FingerController, PressureLaw};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{ReferenceShaper, ShaperParams};
 use crate::control::valve_learning::{self, LearnedValves, LearningLimits};
 use crate::control::valve_realiser::{Pacing, ValveRealiser};
+use crate::hw::gpio_valves::FingerValveLines;
+use crate::hw::hardware_hand::{AdcChip, AdcSpec, FingerWiring, HandSpec};
+use crate::interface::ValveCommand;
 use crate::model::angle_map::AngleMap;
+use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
 use crate::model::finger::FingerDynamics;
+use crate::model::sensor::SensorModel;
 use crate::model::valve_flow::{IsoValve, ValvePair};
 use crate::sim::plant::{FingerPlant, FingerPlantParams, SimHand};
-use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
-
-/// Which pressure law runs a finger.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControllerKind {
-    /// Adaptive sliding mode with an extended state observer.
-    AsmcEso,
-    /// The hysteresis baseline of open-source pneumatic boards.
-    Hysteresis,
-}
-
-impl ControllerKind {
-    /// The name used in configurations, flags and outputs.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::AsmcEso => "asmc-eso",
-            Self::Hysteresis => "hysteresis",
-        }
-    }
-}
+use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
 
 impl Config {
-    /// Control period, s.
-    pub fn period_s(&self) -> f64 {
-        1.0 / self.control_loop.rate_hz
+    /// What the hardware hand is opened from; an error names a finger that is not wired (a
+    /// validated hardware configuration has none).
+    pub fn hand_spec(&self) -> Result<HandSpec, String> {
+        let h = &self.hardware;
+        let adcs = h
+            .adcs
+            .iter()
+            .map(|adc| {
+                let chip = match (adc.kind.mcp(), adc.kind.ads(), adc.address) {
+                    (Some(chip), _, _) => AdcChip::Mcp320x { chip, speed_hz: adc.speed_hz, vref_v: adc.vref_v },
+                    (None, Some(chip), Some(address)) => AdcChip::Ads1x15 { chip, address },
+                    _ => return Err(format!("ADC {:?}: an I2C ADC needs its address", adc.name)),
+                };
+                Ok(AdcSpec {
+                    name: adc.name.clone(),
+                    chip,
+                    device: adc.device.clone(),
+                    min_sweep_s: 1.0 / adc.sample_hz,
+                })
+            })
+            .collect::<Result<_, String>>()?;
+        let fingers = self
+            .fingers
+            .iter()
+            .map(|f| {
+                let v = f.valves.as_ref().ok_or_else(|| format!("finger {}: no [finger.valves]", f.name))?;
+                let sensor = f.sensor.as_ref().ok_or_else(|| format!("finger {}: no [finger.sensor]", f.name))?;
+                Ok(FingerWiring {
+                    valves: FingerValveLines {
+                        finger: f.name.clone(),
+                        chip: v.chip.clone(),
+                        k1: v.k1.clone(),
+                        k2: v.k2.clone(),
+                    },
+                    sensor: (sensor.adc.clone(), sensor.channel, sensor.transfer()),
+                })
+            })
+            .collect::<Result<_, String>>()?;
+        Ok(HandSpec {
+            shutdown: match h.shutdown {
+                ShutdownValves::Vent => ValveCommand::Vent,
+                ShutdownValves::Closed => ValveCommand::Hold,
+            },
+            zero_settle: std::time::Duration::from_secs_f64(h.zero_settle_ms * 1e-3),
+            zero_samples: h.zero_samples,
+            max_zero_pa: kpa_to_pa(h.max_zero_kpa),
+            stuck_s: h.stuck_ms * 1e-3,
+            stale_s: h.stale_ms * 1e-3,
+            sampler_priority: h.sampler_priority,
+            sampler_cpu: h.sampler_cpu,
+            period_s: self.period_s(),
+            adcs,
+            fingers,
+        })
     }
 
     /// The simulated hand of this configuration at its supply, finger i's noise seeded `first_seed + i`.
@@ -50,11 +86,6 @@ impl Config {
         SimHand::new(plants)
     }
 
-    /// The plant of a finger: `[plant]` with the finger's `[finger.plant]`.
-    pub fn finger_plant(&self, finger: &FingerConfig) -> PlantConfig {
-        self.plant.with(&finger.plant)
-    }
-
     /// The physical truth of a simulated finger at a supply pressure (kPa gauge).
     pub fn plant_params(&self, finger: &FingerConfig, supply_kpa: f64) -> FingerPlantParams {
         let plant = self.finger_plant(finger);
@@ -63,13 +94,51 @@ impl Config {
     }
 }
 
-impl FingerConfig {
-    /// The finger's calibrated angle map (validated with the configuration).
-    pub fn angle_map(&self) -> AngleMap {
-        let c = &self.calibration;
-        AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa).expect("calibration validated with the configuration")
+impl PlantConfig {
+    /// The physical truth of one simulated finger at a supply pressure (kPa gauge); `map` is its
+    /// true angle map.
+    pub fn finger_params(&self, map: AngleMap, supply_kpa: f64) -> FingerPlantParams {
+        let chamber_area = std::f64::consts::PI * mm_to_m(self.chamber_diameter_mm / 2.0).powi(2);
+        let body_area = std::f64::consts::PI * mm_to_m(self.body_diameter_mm / 2.0).powi(2) - chamber_area;
+        let geometry = ChamberGeometry {
+            dead_volume: ml_to_m3(self.dead_volume_ml),
+            chamber_area,
+            chamber_length: mm_to_m(self.chamber_length_mm),
+            body_area,
+            young_modulus: mpa_to_pa(self.young_modulus_mpa),
+        };
+        let gas = Gas {
+            polytropic_k: self.polytropic_k,
+            gas_constant: AIR_GAS_CONSTANT,
+            temperature_k: self.gas_temperature_k,
+        };
+        let valve = IsoValve { conductance: self.valve_conductance, critical_ratio: self.valve_critical_ratio };
+        FingerPlantParams {
+            chamber: Chamber { geometry, gas },
+            valves: ValvePair {
+                inlet: valve,
+                outlet: valve,
+                supply_pa: kpa_to_pa(supply_kpa),
+                temperature_k: self.gas_temperature_k,
+            },
+            valve_delay_s: self.valve_delay_ms * 1e-3,
+            valve_min_on_s: self.valve_min_on_ms * 1e-3,
+            dynamics: FingerDynamics {
+                natural_frequency: 2.0 * std::f64::consts::PI * self.finger_natural_hz,
+                damping: self.finger_damping,
+            },
+            map,
+            sensor: SensorModel {
+                bits: self.sensor_bits,
+                full_scale_pa: kpa_to_pa(self.sensor_full_scale_kpa),
+                noise_std_pa: kpa_to_pa(self.sensor_noise_kpa),
+            },
+            step_s: self.step_us * 1e-6,
+        }
     }
+}
 
+impl FingerConfig {
     /// The controller of this finger for a loop period, a law and a supply pressure (kPa gauge).
     pub fn controller(&self, period_s: f64, law: ControllerKind, supply_kpa: f64) -> FingerController {
         let m = &self.model;
