@@ -9,12 +9,14 @@ use std::time::{Duration, Instant};
 
 use softfinger_client::{Hand, monotonic_ns, setpoint_kind};
 
-fn percentile(sorted: &[u64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let index = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[index] as f64 / 1e3
+/// Nanoseconds recorded with 3 significant digits, from 1 ns to an hour.
+fn histogram() -> hdrhistogram::Histogram<u64> {
+    hdrhistogram::Histogram::new_with_bounds(1, 3_600_000_000_000, 3).expect("valid bounds")
+}
+
+/// The quantile `q` of `ns`, µs (NaN when nothing was recorded).
+fn percentile(ns: &hdrhistogram::Histogram<u64>, q: f64) -> f64 {
+    if ns.is_empty() { f64::NAN } else { ns.value_at_quantile(q) as f64 / 1e3 }
 }
 
 fn main() {
@@ -33,10 +35,10 @@ fn main() {
     let mut last_cycle = vec![None::<u64>; subscribers];
     let mut lost = vec![0u64; subscribers];
     let mut received = vec![0u64; subscribers];
-    let mut wake = Vec::with_capacity((duration_s * 6000.0) as usize);
-    let mut exec = Vec::with_capacity(wake.capacity());
+    let mut wake = histogram();
+    let mut exec = histogram();
     let mut overruns = (None, 0u64);
-    let mut setpoint_latency = Vec::new();
+    let mut setpoint_latency = histogram();
     let mut pending: Option<(f64, u64)> = None;
     let mut next_setpoint = Instant::now();
     let fingers = ["thumb", "index", "middle", "ring", "little"];
@@ -62,14 +64,14 @@ fn main() {
                 last_cycle[r] = Some(sample.cycle);
                 received[r] += 1;
                 if r == 0 {
-                    wake.push(sample.timing.wake_latency_ns);
-                    exec.push(sample.timing.execution_ns);
+                    wake.saturating_record(sample.timing.wake_latency_ns.max(1));
+                    exec.saturating_record(sample.timing.execution_ns.max(1));
                     overruns.0.get_or_insert(sample.timing.overruns);
                     overruns.1 = sample.timing.overruns;
                     if let Some((angle, sent)) = pending
                         && (sample.finger[1].setpoint_deg - angle).abs() < 1e-9
                     {
-                        setpoint_latency.push(sample.t_ns.saturating_sub(sent));
+                        setpoint_latency.saturating_record(sample.t_ns.saturating_sub(sent).max(1));
                         pending = None;
                     }
                 }
@@ -78,9 +80,6 @@ fn main() {
         std::thread::sleep(Duration::from_micros(500));
     }
     let _ = hand.refusals();
-    wake.sort_unstable();
-    exec.sort_unstable();
-    setpoint_latency.sort_unstable();
     println!("samples {} over {duration_s} s from {subscribers} subscribers", received[0]);
     println!(
         "wake-up latency µs: p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1}",

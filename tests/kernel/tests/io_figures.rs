@@ -19,15 +19,18 @@ use crate::devices::{GPIO_CHIP, I2C_ADDRESS, I2C_BUS, SPI_DEVICE};
 
 const SAMPLES: usize = 20_000;
 
-fn report(what: &str, mut ns: Vec<u64>) {
-    ns.sort_unstable();
-    let at = |q: f64| ns[((ns.len() - 1) as f64 * q) as usize] as f64 / 1e3;
+fn report(what: &str, ns: Vec<u64>) {
+    let mut histogram = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("valid bounds");
+    for sample in &ns {
+        histogram.saturating_record((*sample).max(1));
+    }
+    let at = |q: f64| histogram.value_at_quantile(q) as f64 / 1e3;
     println!(
         "FIGURE io {what}: p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us ({} samples)",
         at(0.5),
         at(0.99),
         at(0.999),
-        at(1.0),
+        histogram.max() as f64 / 1e3,
         ns.len()
     );
 }
