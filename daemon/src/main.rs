@@ -255,7 +255,7 @@ fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failu
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
         .unwrap_or_else(|| softfinger_shared::service::DEFAULT_INSTANCE.to_owned());
     softfinger_shared::iceoryx_config(&instance).map_err(Failure::Input)?;
-    softfinger::daemon::run::run(&config, &instance).map_err(Failure::Runtime)
+    softfinger::daemon::run::run(&config, &instance).map_err(|e| Failure::Runtime(e.to_string()))
 }
 
 fn calibrate_table(path: &Path) -> Result<(), Failure> {

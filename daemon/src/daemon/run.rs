@@ -19,6 +19,29 @@ use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::hand_loop::{HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
 
+/// Why `fingerd run` could not run, or stopped badly.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("installing the handler of signal {signal}: {source}")]
+    Signal { signal: i32, source: std::io::Error },
+    #[error("the hardware backend: {0}")]
+    Hardware(String),
+    #[error(transparent)]
+    Comms(#[from] comms::CommsError),
+    #[error("starting the {what} thread: {source}")]
+    Thread { what: &'static str, source: std::io::Error },
+    #[error("the loop thread died at start")]
+    LoopDiedAtStart,
+    #[error("loop.require_real_time is set and real time was refused (see the warnings above)")]
+    RealTimeRefused,
+    #[error("the loop thread panicked")]
+    LoopPanicked,
+}
+
+fn thread(what: &'static str) -> impl FnOnce(std::io::Error) -> RunError {
+    move |source| RunError::Thread { what, source }
+}
+
 /// SIGTERM and SIGINT raise a flag (signal-hook) while `run` runs; dropping this unregisters them.
 struct StopSignals {
     raised: Arc<AtomicBool>,
@@ -26,13 +49,13 @@ struct StopSignals {
 }
 
 impl StopSignals {
-    fn register() -> Result<Self, String> {
+    fn register() -> Result<Self, RunError> {
         let raised = Arc::new(AtomicBool::new(false));
         let registered = [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT]
             .into_iter()
             .map(|signal| {
                 signal_hook::flag::register(signal, Arc::clone(&raised))
-                    .map_err(|e| format!("installing the handler of signal {signal}: {e}"))
+                    .map_err(|source| RunError::Signal { signal, source })
             })
             .collect::<Result<_, _>>()?;
         Ok(Self { raised, registered })
@@ -48,7 +71,7 @@ impl Drop for StopSignals {
 }
 
 /// Runs the hand of `config` on its backend under `instance` until SIGTERM or SIGINT.
-pub fn run(config: &Config, instance: &str) -> Result<(), String> {
+pub fn run(config: &Config, instance: &str) -> Result<(), RunError> {
     let signals = StopSignals::register()?;
     let stop = &signals.raised;
     match config.hardware.backend {
@@ -56,7 +79,8 @@ pub fn run(config: &Config, instance: &str) -> Result<(), String> {
             serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO, stop)
         }
         BackendKind::Hardware => {
-            let backend = HardwareHand::open(&config.hand_spec()?)?;
+            let spec = config.hand_spec().map_err(RunError::Hardware)?;
+            let backend = HardwareHand::open(&spec).map_err(RunError::Hardware)?;
             let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);
             serve(config, instance, backend, "the hardware backend", vent, stop)
         }
@@ -72,7 +96,7 @@ fn serve<B: Backend + Send + 'static>(
     backend_name: &str,
     shutdown_vent: std::time::Duration,
     signalled: &AtomicBool,
-) -> Result<(), String> {
+) -> Result<(), RunError> {
     let period_s = config.period_s();
     let supply = config.supply.pressure_kpa;
     let fingers = config
@@ -86,7 +110,7 @@ fn serve<B: Backend + Send + 'static>(
     let (hand, mut loop_ports) =
         HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
     let (heartbeat, emergency) = (hand.heartbeat(), hand.emergency_stop());
-    let ports = comms::create(instance).map_err(|e| e.to_string())?;
+    let ports = comms::create(instance)?;
 
     let (stop, mut stats_in, mut stats_out) = loop_channels();
     let settings =
@@ -102,15 +126,15 @@ fn serve<B: Backend + Send + 'static>(
             std::thread::sleep(shutdown_vent);
             drop(hand);
         })
-        .map_err(|e| format!("starting the loop thread: {e}"))?;
-    let report = report_rx.recv().map_err(|_| "the loop thread died at start".to_owned())?;
+        .map_err(thread("loop"))?;
+    let report = report_rx.recv().map_err(|_| RunError::LoopDiedAtStart)?;
     for refused in [&report.fifo_refused, &report.mlock_refused, &report.affinity_refused].into_iter().flatten() {
         tracing::warn!("real time refused: {refused}");
     }
     if config.control_loop.require_real_time && !report.real_time() {
         stop.store(true, Ordering::Relaxed);
         let _ = loop_thread.join();
-        return Err("loop.require_real_time is set and real time was refused (see the warnings above)".into());
+        return Err(RunError::RealTimeRefused);
     }
 
     let limits = config
@@ -154,7 +178,7 @@ fn serve<B: Backend + Send + 'static>(
         config.control_loop.rate_hz,
         if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }
     );
-    let (log, housekeeper) = housekeeping::spawn().map_err(|e| format!("starting the housekeeping thread: {e}"))?;
+    let (log, housekeeper) = housekeeping::spawn().map_err(thread("housekeeping"))?;
     let supervisor = Supervisor {
         heartbeat: Arc::clone(&heartbeat),
         emergency,
@@ -162,7 +186,7 @@ fn serve<B: Backend + Send + 'static>(
         stop: Arc::clone(&stop),
     }
     .spawn()
-    .map_err(|e| format!("starting the supervisor thread: {e}"))?;
+    .map_err(thread("supervisor"))?;
     supervisor::notify_ready();
     let clock = MonotonicClock;
     let started = clock.now_ns();
@@ -180,7 +204,7 @@ fn serve<B: Backend + Send + 'static>(
     let _ = housekeeper.join();
     stop.store(true, Ordering::Relaxed);
     let _ = supervisor.join();
-    loop_thread.join().map_err(|_| "the loop thread panicked".to_owned())?;
+    loop_thread.join().map_err(|_| RunError::LoopPanicked)?;
     let stats = *stats_out.read();
     tracing::info!(
         "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} hardware errors, {} send and {} receive errors",
