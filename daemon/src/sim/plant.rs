@@ -157,7 +157,8 @@ impl SimHand {
 
     /// Advances the plant by `duration_s`, each finger in whole steps of its own.
     pub fn advance(&mut self, duration_s: f64) {
-        if self.stopped.swap(false, Ordering::Relaxed) {
+        // A plain load every period; the read-modify-write only once the stop has acted.
+        if self.stopped.load(Ordering::Relaxed) && self.stopped.swap(false, Ordering::Relaxed) {
             // Stopped while the loop stood still: the valves vented since, until the loop writes.
             for finger in &mut self.fingers {
                 finger.command(self.now_s, ValveCommand::Vent);

@@ -67,7 +67,9 @@ pub fn run(
             Some(angles) => angles[i],
             None => ask(&mut stdin, finger, settled)?,
         };
-        points.push((pressure_kpa * 1e-3, angle));
+        // The pressure the finger held while its angle was taken (the mean of the last 0.2 s of
+        // readings), not the one asked for: they differ by the hold's last pulse.
+        points.push((settled * 1e-3, angle));
     }
     drop(held);
     let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(ClientError::Input)?;
