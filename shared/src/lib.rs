@@ -157,24 +157,43 @@ pub mod mode {
     pub const TRACKING_PRESSURE: u8 = 4;
 }
 
-/// Fault flags (bits), latched until cleared.
+bitflags::bitflags! {
+    /// A finger's fault bits as a typed set; on the wire (`faults` of telemetry and status) they
+    /// are the u32 of `bits()`, the constants of `fault`.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+    pub struct Faults: u32 {
+        const SENSOR_INVALID = 1 << 0;
+        const OVER_PRESSURE = 1 << 1;
+        const LEASE_EXPIRED = 1 << 2;
+        /// Why the sensor was invalid (set with `SENSOR_INVALID`): the ADC could not be read,
+        const SENSOR_READ_ERROR = 1 << 3;
+        /// its voltage was outside the sensor's output band (an open or shorted wire),
+        const SENSOR_OUT_OF_RANGE = 1 << 4;
+        /// its reading stayed exactly the same for too long (a stuck converter),
+        const SENSOR_STUCK = 1 << 5;
+        /// no new conversion came for too long (a hung bus),
+        const SENSOR_STALE = 1 << 6;
+        /// or the zero taken at start, vented, was too far from 0.
+        const SENSOR_BAD_ZERO = 1 << 7;
+        /// The loop stopped cycling for `loop.stall_ms`: the supervisor set the valves to their
+        /// shutdown values from its own thread. Latched on every finger until cleared.
+        const LOOP_STALLED = 1 << 8;
+    }
+}
+
+/// The fault bits as the wire carries them (u32), each the bits of its `Faults` flag.
 pub mod fault {
-    pub const SENSOR_INVALID: u32 = 1 << 0;
-    pub const OVER_PRESSURE: u32 = 1 << 1;
-    pub const LEASE_EXPIRED: u32 = 1 << 2;
-    /// Why the sensor was invalid (set with `SENSOR_INVALID`): the ADC could not be read,
-    pub const SENSOR_READ_ERROR: u32 = 1 << 3;
-    /// its voltage was outside the sensor's output band (an open or shorted wire),
-    pub const SENSOR_OUT_OF_RANGE: u32 = 1 << 4;
-    /// its reading stayed exactly the same for too long (a stuck converter),
-    pub const SENSOR_STUCK: u32 = 1 << 5;
-    /// no new conversion came for too long (a hung bus),
-    pub const SENSOR_STALE: u32 = 1 << 6;
-    /// or the zero taken at start, vented, was too far from 0.
-    pub const SENSOR_BAD_ZERO: u32 = 1 << 7;
-    /// The loop stopped cycling for `loop.stall_ms`: the supervisor set the valves to their
-    /// shutdown values from its own thread. Latched on every finger until cleared.
-    pub const LOOP_STALLED: u32 = 1 << 8;
+    use super::Faults;
+
+    pub const SENSOR_INVALID: u32 = Faults::SENSOR_INVALID.bits();
+    pub const OVER_PRESSURE: u32 = Faults::OVER_PRESSURE.bits();
+    pub const LEASE_EXPIRED: u32 = Faults::LEASE_EXPIRED.bits();
+    pub const SENSOR_READ_ERROR: u32 = Faults::SENSOR_READ_ERROR.bits();
+    pub const SENSOR_OUT_OF_RANGE: u32 = Faults::SENSOR_OUT_OF_RANGE.bits();
+    pub const SENSOR_STUCK: u32 = Faults::SENSOR_STUCK.bits();
+    pub const SENSOR_STALE: u32 = Faults::SENSOR_STALE.bits();
+    pub const SENSOR_BAD_ZERO: u32 = Faults::SENSOR_BAD_ZERO.bits();
+    pub const LOOP_STALLED: u32 = Faults::LOOP_STALLED.bits();
 
     /// Each bit and its name, for logs and tools.
     pub const NAMES: [(u32, &str); 9] = [
@@ -370,6 +389,7 @@ mod tests {
         assert_eq!(fault::describe(fault::SENSOR_INVALID | fault::SENSOR_STUCK), "sensor invalid, sensor stuck");
         let all = fault::NAMES.iter().fold(0, |bits, (bit, _)| bits | bit);
         assert_eq!(all.count_ones() as usize, fault::NAMES.len(), "one bit per name");
+        assert_eq!(all, Faults::all().bits(), "every flag has a name");
     }
 
     #[test]

@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use crossbeam::queue::ArrayQueue;
-use softfinger_shared::{FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSION, Telemetry, fault, mode};
+use softfinger_shared::{Faults, FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSION, Telemetry, mode};
 use triple_buffer::{Input, Output, triple_buffer};
 
 use crate::control::finger_controller::{FingerController, Override};
@@ -74,7 +74,8 @@ struct FingerSlot {
     safe_action: SafeAction,
     commands: Output<FingerCommand>,
     cleared: u64,
-    latched: u32,
+    /// The faults that hold the finger at its safe action until cleared.
+    latched: Faults,
 }
 
 /// The control cycle of one hand.
@@ -110,7 +111,7 @@ impl<B: Backend> HandLoop<B> {
                     safe_action: finger.safe_action,
                     commands: output,
                     cleared: 0,
-                    latched: 0,
+                    latched: Faults::empty(),
                 }
             })
             .collect();
@@ -161,7 +162,7 @@ impl<B: Backend> HandLoop<B> {
             // its safe action until its faults are cleared.
             self.trips_seen = trips;
             for slot in &mut self.fingers {
-                slot.latched |= fault::LOOP_STALLED;
+                slot.latched |= Faults::LOOP_STALLED;
             }
         }
         self.backend.elapse(elapsed_s);
@@ -213,10 +214,10 @@ impl FingerSlot {
         let command = *self.commands.read();
         if command.clear_faults != self.cleared {
             self.cleared = command.clear_faults;
-            self.latched = 0;
+            self.latched = Faults::empty();
         }
         let lapsed = command.lease_until_ns != 0 && now_ns >= command.lease_until_ns;
-        let faulted = self.latched != 0 || !measured_pa.is_finite();
+        let faulted = !self.latched.is_empty() || !measured_pa.is_finite();
         let target = match command.target {
             _ if faulted => Target::SafeAction,
             Target::Angle(_) if lapsed => Target::SafeAction,
@@ -242,14 +243,15 @@ impl FingerSlot {
         let mut flags = self.latched;
         match out.safety {
             Override::InvalidMeasurement => {
-                self.latched |= fault::SENSOR_INVALID | sensor_faults;
-                flags |= fault::SENSOR_INVALID | sensor_faults;
+                let sensor = Faults::SENSOR_INVALID | Faults::from_bits_truncate(sensor_faults);
+                self.latched |= sensor;
+                flags |= sensor;
             }
-            Override::OverPressure => flags |= fault::OVER_PRESSURE,
+            Override::OverPressure => flags |= Faults::OVER_PRESSURE,
             Override::None => {}
         }
         if lapsed {
-            flags |= fault::LEASE_EXPIRED;
+            flags |= Faults::LEASE_EXPIRED;
         }
         let valve = out.command;
         let report = FingerTelemetry {
@@ -267,9 +269,9 @@ impl FingerSlot {
             e_hat_kpa_per_s: pa_to_kpa(out.law.e_hat),
             openings_k1: self.controller.realiser().openings_k1(),
             openings_k2: self.controller.realiser().openings_k2(),
-            faults: flags,
+            faults: flags.bits(),
             mode: match target {
-                _ if self.latched != 0 => mode::FAULTED,
+                _ if !self.latched.is_empty() => mode::FAULTED,
                 Target::Angle(_) => mode::TRACKING,
                 Target::Pressure(_) => mode::TRACKING_PRESSURE,
                 _ if holding => mode::HOLDING,
@@ -290,6 +292,7 @@ mod tests {
     use crate::config::{Config, ControllerKind, SIM_CONFIG};
     use crate::interface::{HardwareError, PressureInputs, ValveBank};
     use crate::sim::plant::{FingerPlant, SimHand};
+    use softfinger_shared::fault;
 
     const PERIOD_NS: u64 = 200_000;
 
