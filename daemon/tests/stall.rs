@@ -55,6 +55,10 @@ impl Backend for StallingHand {
         self.hand.emergency_stop()
     }
 
+    fn deactivate(self, vent: Duration) {
+        self.hand.deactivate(vent);
+    }
+
     fn elapse(&mut self, elapsed_s: f64) {
         self.hand.advance(elapsed_s);
     }

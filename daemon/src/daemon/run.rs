@@ -123,8 +123,7 @@ fn serve<B: Backend + Send + 'static>(
         .spawn(move || {
             let _ = report_tx.send(make_real_time(&settings));
             let hand = run_loop(hand, &MonotonicClock, period_ns, &loop_stop, &mut stats_in);
-            std::thread::sleep(shutdown_vent);
-            drop(hand);
+            hand.into_backend().deactivate(shutdown_vent);
         })
         .map_err(thread("loop"))?;
     let report = report_rx.recv().map_err(|_| RunError::LoopDiedAtStart)?;

@@ -83,6 +83,7 @@ pub struct HardwareHand {
     valves: GpioValveBank,
     pressures: SampledPressures,
     _samplers: Vec<Sampler>,
+    fingers: usize,
 }
 
 fn open_adc(adc: &AdcSpec, channels: &[u8]) -> Result<Box<dyn AdcDevice>, String> {
@@ -97,11 +98,47 @@ fn open_adc(adc: &AdcSpec, channels: &[u8]) -> Result<Box<dyn AdcDevice>, String
     })
 }
 
+/// A hand whose lines are requested (at their shutdown values) and whose ADCs are open and
+/// checked, not yet sampling: `configure`'s result, to be activated.
+pub struct ConfiguredHand {
+    spec: HandSpec,
+    valves: GpioValveBank,
+    /// Each ADC with a finger on it: its spec's index, the fingers it reads, its open device.
+    adcs: Vec<(usize, Vec<usize>, Box<dyn AdcDevice>)>,
+}
+
 impl HardwareHand {
-    /// Opens the hand of a spec; errors name the finger and device.
+    /// Configures, then activates (the whole start of a hand).
     pub fn open(spec: &HandSpec) -> Result<Self, String> {
+        Self::configure(spec)?.activate()
+    }
+
+    /// The first step of the lifecycle: requests every valve line at its shutdown value and opens
+    /// every ADC a finger reads, checking the wiring the kernel can check (missing or busy lines,
+    /// absent devices). Nothing moves air yet. Errors name the finger and the device.
+    pub fn configure(spec: &HandSpec) -> Result<ConfiguredHand, String> {
         let lines: Vec<FingerValveLines> = spec.fingers.iter().map(|f| f.valves.clone()).collect();
-        let mut valves = GpioValveBank::open(&lines, spec.shutdown, "fingerd")?;
+        let valves = GpioValveBank::open(&lines, spec.shutdown, "fingerd")?;
+        let n = spec.fingers.len();
+        let mut adcs = Vec::new();
+        for (index, adc) in spec.adcs.iter().enumerate() {
+            let fingers: Vec<usize> = (0..n).filter(|&i| spec.fingers[i].sensor.0 == adc.name).collect();
+            if fingers.is_empty() {
+                continue;
+            }
+            let channels: Vec<u8> = fingers.iter().map(|&i| spec.fingers[i].sensor.1).collect();
+            adcs.push((index, fingers, open_adc(adc, &channels)?));
+        }
+        Ok(ConfiguredHand { spec: spec.clone(), valves, adcs })
+    }
+}
+
+impl ConfiguredHand {
+    /// The second step: vents every finger, waits for the air to leave, starts one sampler per ADC
+    /// and waits for every sensor's zero. A sensor that gives no reading is an error naming its
+    /// finger; a bad zero is a fault the finger keeps (its readings are invalid).
+    pub fn activate(self) -> Result<HardwareHand, String> {
+        let ConfiguredHand { spec, mut valves, adcs } = self;
         let n = spec.fingers.len();
         valves.write(&vec![ValveCommand::Vent; n]).map_err(|e| format!("venting every finger at start: {e}"))?;
         std::thread::sleep(spec.zero_settle);
@@ -109,14 +146,9 @@ impl HardwareHand {
         let slots: Arc<[SampleSlot]> = (0..n).map(|_| SampleSlot::default()).collect();
         let mut samplers = Vec::new();
         let mut longest_zero_s: f64 = 0.0;
-        for adc in &spec.adcs {
-            let fingers: Vec<usize> = (0..n).filter(|&i| spec.fingers[i].sensor.0 == adc.name).collect();
-            if fingers.is_empty() {
-                continue;
-            }
-            let channels: Vec<u8> = fingers.iter().map(|&i| spec.fingers[i].sensor.1).collect();
-            let device = open_adc(adc, &channels)?;
-            let sweep_s = adc.sweep_s(channels.len());
+        for (index, fingers, device) in adcs {
+            let adc = &spec.adcs[index];
+            let sweep_s = adc.sweep_s(fingers.len());
             longest_zero_s = longest_zero_s.max(sweep_s * f64::from(spec.zero_samples));
             let stuck_after = (spec.stuck_s / sweep_s).ceil().max(2.0) as u32;
             let sampled = fingers
@@ -151,7 +183,7 @@ impl HardwareHand {
         if !waiting.is_empty() {
             return Err(format!("no pressure reading from finger(s) {waiting:?} at start: is the ADC converting?"));
         }
-        Ok(Self { valves, pressures, _samplers: samplers })
+        Ok(HardwareHand { valves, pressures, _samplers: samplers, fingers: n })
     }
 }
 
@@ -174,5 +206,14 @@ impl PressureInputs for HardwareHand {
 impl Backend for HardwareHand {
     fn emergency_stop(&self) -> Arc<dyn crate::interface::EmergencyStop> {
         Arc::new(self.valves.emergency_stop())
+    }
+
+    /// The last step: every finger vents for `vent`, then the hand is dropped, which writes the
+    /// shutdown values (kept until the process exits) and stops the samplers.
+    fn deactivate(mut self, vent: Duration) {
+        let n = self.fingers;
+        // Nothing more can be done if this fails: the drop writes the shutdown values anyway.
+        let _ = self.valves.write(&vec![ValveCommand::Vent; n]);
+        std::thread::sleep(vent);
     }
 }

@@ -44,6 +44,12 @@ pub trait Backend: ValveBank + PressureInputs {
     /// The emergency stop of these valves, for the supervisor.
     fn emergency_stop(&self) -> std::sync::Arc<dyn EmergencyStop>;
 
+    /// The end of the backend's lifecycle: every finger vents for `vent`, then the valves go to
+    /// their shutdown values and the hardware is let go.
+    fn deactivate(self, vent: std::time::Duration)
+    where
+        Self: Sized;
+
     /// `elapsed_s` of real time passed since the previous cycle (the simulated plant integrates it).
     fn elapse(&mut self, _elapsed_s: f64) {}
 

@@ -132,6 +132,11 @@ impl<B: Backend> HandLoop<B> {
         (hand, LoopPorts { commands: inputs, telemetry })
     }
 
+    /// The backend, for the end of its lifecycle once the loop has stopped.
+    pub fn into_backend(self) -> B {
+        self.backend
+    }
+
     /// What the loop shares with its supervisor.
     pub fn heartbeat(&self) -> Arc<Heartbeat> {
         Arc::clone(&self.heartbeat)
@@ -321,6 +326,10 @@ mod tests {
     impl Backend for Rig {
         fn emergency_stop(&self) -> Arc<dyn crate::interface::EmergencyStop> {
             self.hand.emergency_stop()
+        }
+
+        fn deactivate(self, vent: std::time::Duration) {
+            self.hand.deactivate(vent);
         }
 
         fn elapse(&mut self, elapsed_s: f64) {

@@ -201,6 +201,9 @@ impl Backend for SimHand {
         Arc::new(SimEmergencyStop(Arc::clone(&self.stopped)))
     }
 
+    /// A simulated hand has nothing to let go: no time passes for it outside the loop.
+    fn deactivate(self, _vent: std::time::Duration) {}
+
     fn elapse(&mut self, elapsed_s: f64) {
         self.advance(elapsed_s);
     }
