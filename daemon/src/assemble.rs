@@ -10,7 +10,7 @@ use crate::control::reference::{ReferenceShaper, ShaperParams};
 use crate::control::valve_learning::{self, LearnedValves, LearningLimits};
 use crate::control::valve_realiser::{Pacing, ValveRealiser};
 use crate::hw::gpio_valves::FingerValveLines;
-use crate::hw::hardware_hand::{AdcChip, AdcSpec, FingerWiring, HandSpec};
+use crate::hw::hardware_hand::{AdcChip, AdcSpec, FingerWiring, HandSpec, SensorWiring};
 use crate::interface::ValveCommand;
 use crate::model::angle_map::AngleMap;
 use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
@@ -55,7 +55,11 @@ impl Config {
                         k1: v.k1.clone(),
                         k2: v.k2.clone(),
                     },
-                    sensor: (sensor.adc.clone(), sensor.channel, sensor.transfer()),
+                    sensor: SensorWiring {
+                        adc: sensor.adc.clone(),
+                        channel: sensor.channel,
+                        transfer: sensor.transfer(),
+                    },
                 })
             })
             .collect::<Result<_, String>>()?;

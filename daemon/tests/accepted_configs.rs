@@ -15,14 +15,19 @@ use softfinger_shared::LoopTiming;
 
 /// The tables sampled, their TOML headings and their defaults (which say each key's type).
 fn tables() -> Vec<(&'static str, &'static [Key], toml::Table)> {
-    let defaults = |value: toml::Table| value;
+    fn table<T: serde::Serialize + Default>(
+        heading: &'static str,
+        keys: &'static [Key],
+    ) -> (&'static str, &'static [Key], toml::Table) {
+        (heading, keys, toml::Table::try_from(T::default()).unwrap())
+    }
     vec![
-        ("supply", SupplyConfig::KEYS, defaults(toml::Table::try_from(SupplyConfig::default()).unwrap())),
-        ("plant", PlantConfig::KEYS, defaults(toml::Table::try_from(PlantConfig::default()).unwrap())),
-        ("finger.calibration", CalibrationConfig::KEYS, toml::Table::try_from(CalibrationConfig::default()).unwrap()),
-        ("finger.limits", LimitsConfig::KEYS, toml::Table::try_from(LimitsConfig::default()).unwrap()),
-        ("finger.model", ModelConfig::KEYS, toml::Table::try_from(ModelConfig::default()).unwrap()),
-        ("finger.controller", ControllerConfig::KEYS, toml::Table::try_from(ControllerConfig::default()).unwrap()),
+        table::<SupplyConfig>("supply", SupplyConfig::KEYS),
+        table::<PlantConfig>("plant", PlantConfig::KEYS),
+        table::<CalibrationConfig>("finger.calibration", CalibrationConfig::KEYS),
+        table::<LimitsConfig>("finger.limits", LimitsConfig::KEYS),
+        table::<ModelConfig>("finger.model", ModelConfig::KEYS),
+        table::<ControllerConfig>("finger.controller", ControllerConfig::KEYS),
     ]
 }
 

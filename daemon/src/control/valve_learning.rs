@@ -178,6 +178,11 @@ pub struct ValveLearning {
     last_command: ValveCommand,
 }
 
+/// The candidate of (candidate, error) pairs that leaves the least error (0 if there are none).
+fn least_error(errors: impl Iterator<Item = (usize, f64)>) -> usize {
+    errors.min_by(|a, b| a.1.total_cmp(&b.1)).map_or(0, |(candidate, _)| candidate)
+}
+
 /// The candidate of a bank that left the least error at the latest comparisons.
 #[derive(Clone, Copy, Debug)]
 struct Leading {
@@ -362,14 +367,11 @@ impl ValveLearning {
     fn choose(&mut self) {
         let evidence = self.typical_increment.map(|i| GAIN_EVIDENCE_PERIODS * i * i);
         let fits: [([f64; 2], f64); MAX_LAG + 1] = std::array::from_fn(|lag| self.bank[lag].fit(evidence));
-        let least = |errors: &mut dyn Iterator<Item = (usize, f64)>| {
-            errors.min_by(|a, b| a.1.total_cmp(&b.1)).map_or(0, |(candidate, _)| candidate)
-        };
-        let best_delay = least(&mut (0..=self.limits.max_delay_periods).map(|d| (d, fits[d].1)));
+        let best_delay = least_error((0..=self.limits.max_delay_periods).map(|d| (d, fits[d].1)));
         if self.leading.won_by(best_delay) {
             self.learned.delay_periods = best_delay;
         }
-        let best_lag = least(&mut (0..=self.max_opening_lag()).map(|l| (l, self.lag_bank[l].fit(evidence).1)));
+        let best_lag = least_error((0..=self.max_opening_lag()).map(|l| (l, self.lag_bank[l].fit(evidence).1)));
         if self.leading_lag.won_by(best_lag) {
             self.learned.opening_lag_periods = best_lag as u32;
         }

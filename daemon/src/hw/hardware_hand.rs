@@ -74,8 +74,16 @@ impl AdcSpec {
 #[derive(Debug, Clone, PartialEq)]
 pub struct FingerWiring {
     pub valves: FingerValveLines,
-    /// The ADC (by name) and channel of its sensor, and the sensor's transfer.
-    pub sensor: (String, u8, Transfer),
+    pub sensor: SensorWiring,
+}
+
+/// Where a finger's pressure sensor is read, and how its volts become pressure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorWiring {
+    /// The ADC's name (`AdcSpec::name`).
+    pub adc: String,
+    pub channel: u8,
+    pub transfer: Transfer,
 }
 
 /// Valves, sensors and their samplers (dropped in this order).
@@ -122,11 +130,11 @@ impl HardwareHand {
         let n = spec.fingers.len();
         let mut adcs = Vec::new();
         for (index, adc) in spec.adcs.iter().enumerate() {
-            let fingers: Vec<usize> = (0..n).filter(|&i| spec.fingers[i].sensor.0 == adc.name).collect();
+            let fingers: Vec<usize> = (0..n).filter(|&i| spec.fingers[i].sensor.adc == adc.name).collect();
             if fingers.is_empty() {
                 continue;
             }
-            let channels: Vec<u8> = fingers.iter().map(|&i| spec.fingers[i].sensor.1).collect();
+            let channels: Vec<u8> = fingers.iter().map(|&i| spec.fingers[i].sensor.channel).collect();
             adcs.push((index, fingers, open_adc(adc, &channels)?));
         }
         Ok(ConfiguredHand { spec: spec.clone(), valves, adcs })
@@ -156,7 +164,7 @@ impl ConfiguredHand {
                 .map(|&slot| SampledChannel {
                     slot,
                     sensor: SensorChannel::new(
-                        spec.fingers[slot].sensor.2,
+                        spec.fingers[slot].sensor.transfer,
                         spec.zero_samples,
                         spec.max_zero_pa,
                         stuck_after,
