@@ -12,7 +12,7 @@ pub use softfinger_shared::{
 };
 
 /// Why a client call failed.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     /// No daemon serves that instance.
     #[error(
@@ -34,15 +34,37 @@ pub enum ClientError {
     #[error("{0}")]
     Input(String),
     /// A file could not be written or read.
-    #[error("{0}")]
-    Io(String),
-    /// An iceoryx2 failure.
-    #[error("{0}")]
-    Ipc(String),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The thread that renews a lease could not be started.
+    #[error("starting the lease thread: {0}")]
+    LeaseThread(#[source] std::io::Error),
+    /// The thread that renews a lease ended before it started the stream.
+    #[error("the lease thread died at start")]
+    LeaseThreadDied,
+    /// An iceoryx2 failure, with the port or service it happened on.
+    #[error("iceoryx2 {what}: {source}")]
+    Ipc {
+        what: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
-fn ipc(what: &str) -> impl Fn(&dyn std::fmt::Debug) -> ClientError + '_ {
-    move |e| ClientError::Ipc(format!("{what}: {e:?}"))
+impl ClientError {
+    /// A failure writing or reading `path`.
+    pub fn io(path: &std::path::Path) -> impl Fn(Box<dyn std::error::Error + Send + Sync>) -> Self + '_ {
+        move |source| Self::Io { path: path.display().to_string(), source }
+    }
+}
+
+/// An iceoryx2 failure on `what`.
+pub fn ipc<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl Fn(E) -> ClientError {
+    move |e| ClientError::Ipc { what, source: Box::new(e) }
 }
 
 /// Opens one of the daemon's publish-subscribe services; a missing one means no daemon.
@@ -51,11 +73,11 @@ fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
     name: &str,
     instance: &str,
 ) -> Result<PortFactory<ipc::Service, T, ()>, ClientError> {
-    let service_name = ServiceName::new(name).map_err(|e| ipc("service name")(&e))?;
+    let service_name = ServiceName::new(name).map_err(ipc("service name"))?;
     node.service_builder(&service_name)
         .publish_subscribe::<T>()
         .open()
-        .map_err(|e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{name}: {e:?}") })
+        .map_err(|e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{name}: {e}") })
 }
 
 /// A connection to one hand.
@@ -78,24 +100,24 @@ pub fn monotonic_ns() -> u64 {
 impl Hand {
     /// Opens the services of the daemon serving `instance`.
     pub fn connect(instance: &str) -> Result<Self, ClientError> {
-        let config = softfinger_shared::iceoryx_config(instance).map_err(ClientError::Input)?;
+        let config = softfinger_shared::iceoryx_config(instance).map_err(|e| ClientError::Input(e.to_string()))?;
         let node = NodeBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .config(&config)
             .create::<ipc::Service>()
-            .map_err(|e| ipc("iceoryx2 node")(&e))?;
+            .map_err(ipc("node"))?;
         let setpoints = open::<Setpoint>(&node, service::SETPOINT, instance)?
             .publisher_builder()
             .create()
-            .map_err(|e| ipc("setpoint publisher")(&e))?;
+            .map_err(ipc("setpoint publisher"))?;
         let replies = open::<SetpointReply>(&node, service::SETPOINT_REPLY, instance)?
             .subscriber_builder()
             .create()
-            .map_err(|e| ipc("reply subscriber")(&e))?;
+            .map_err(ipc("reply subscriber"))?;
         let status = open::<Status>(&node, service::STATUS, instance)?
             .subscriber_builder()
             .create()
-            .map_err(|e| ipc("status subscriber")(&e))?;
+            .map_err(ipc("status subscriber"))?;
         let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
         let hand = Self { node, setpoints, replies, status, client_id, sequence: 0, instance: instance.to_owned() };
         hand.wait_alive(Duration::from_millis(800))?;
@@ -109,7 +131,7 @@ impl Hand {
         let deadline = Instant::now() + timeout;
         let mut first_cycles = None;
         while Instant::now() < deadline {
-            while let Some(sample) = self.status.receive().map_err(|e| ipc("status")(&e))? {
+            while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
                 match first_cycles {
                     None => first_cycles = Some(sample.cycles),
                     Some(first) if sample.cycles > first => return Ok(()),
@@ -141,22 +163,22 @@ impl Hand {
             .subscriber_builder()
             .buffer_size(1024)
             .create()
-            .map_err(|e| ipc("telemetry subscriber")(&e))
+            .map_err(ipc("telemetry subscriber"))
     }
 
     /// Opens the daemon's event service: wait for faults, status changes and shutdown instead of
     /// polling.
     pub fn events(&self) -> Result<Events, ClientError> {
-        let name = ServiceName::new(service::EVENTS).map_err(|e| ipc("service name")(&e))?;
+        let name = ServiceName::new(service::EVENTS).map_err(ipc("service name"))?;
         let listener = self
             .node
             .service_builder(&name)
             .event()
             .open()
-            .map_err(|e| ClientError::NoDaemon { instance: self.instance.clone(), detail: format!("events: {e:?}") })?
+            .map_err(|e| ClientError::NoDaemon { instance: self.instance.clone(), detail: format!("events: {e}") })?
             .listener_builder()
             .create()
-            .map_err(|e| ipc("event listener")(&e))?;
+            .map_err(ipc("event listener"))?;
         Ok(Events { listener })
     }
 
@@ -165,7 +187,7 @@ impl Hand {
         let deadline = Instant::now() + timeout;
         let mut latest = None;
         loop {
-            while let Some(sample) = self.status.receive().map_err(|e| ipc("status")(&e))? {
+            while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
                 latest = Some(*sample);
             }
             if let Some(status) = latest {
@@ -203,7 +225,7 @@ impl Hand {
             angle_deg: if kind == setpoint_kind::ANGLE { value } else { 0.0 },
             pressure_kpa: if kind == setpoint_kind::PRESSURE { value } else { 0.0 },
         };
-        self.setpoints.send_copy(setpoint).map_err(|e| ipc("sending a setpoint")(&e))?;
+        self.setpoints.send_copy(setpoint).map_err(ipc("sending a setpoint"))?;
         Ok(self.sequence)
     }
 
@@ -211,7 +233,7 @@ impl Hand {
     pub fn verdict(&self, sequence: u64, timeout: Duration) -> Result<(), ClientError> {
         let deadline = Instant::now() + timeout;
         loop {
-            while let Some(reply) = self.replies.receive().map_err(|e| ipc("replies")(&e))? {
+            while let Some(reply) = self.replies.receive().map_err(ipc("replies"))? {
                 if reply.client_id == self.client_id && reply.sequence == sequence {
                     return if reply.accepted == 1 {
                         Ok(())
@@ -247,7 +269,7 @@ impl Hand {
     /// Drains the replies for this client and returns the first refusal among them, if any.
     pub fn refusals(&self) -> Result<Option<ClientError>, ClientError> {
         let mut refused = None;
-        while let Some(reply) = self.replies.receive().map_err(|e| ipc("replies")(&e))? {
+        while let Some(reply) = self.replies.receive().map_err(ipc("replies"))? {
             if reply.client_id == self.client_id && reply.accepted == 0 && refused.is_none() {
                 refused =
                     Some(ClientError::Refused { code: reply.reason_code, reason: reply.reason_text().to_owned() });
@@ -266,9 +288,7 @@ impl Events {
     /// Waits up to `timeout` for events; returns the ids that arrived (empty on timeout).
     pub fn wait(&self, timeout: Duration) -> Result<Vec<usize>, ClientError> {
         let mut ids = Vec::new();
-        self.listener
-            .timed_wait(|activation| ids.push(activation.id.as_value()), timeout)
-            .map_err(|e| ipc("events")(&e))?;
+        self.listener.timed_wait(|activation| ids.push(activation.id.as_value()), timeout).map_err(ipc("events"))?;
         Ok(ids)
     }
 }
@@ -424,11 +444,11 @@ impl LeasedFinger {
                 }
                 let _ = stream.release();
             })
-            .map_err(|e| ClientError::Ipc(format!("starting the lease thread: {e}")))?;
+            .map_err(ClientError::LeaseThread)?;
         match started_rx.recv() {
             Ok(Ok(())) => Ok(Self { target_bits, stop, failure, thread: Some(thread) }),
             Ok(Err(e)) => Err(e),
-            Err(_) => Err(ClientError::Ipc("the lease thread died at start".into())),
+            Err(_) => Err(ClientError::LeaseThreadDied),
         }
     }
 
@@ -437,9 +457,9 @@ impl LeasedFinger {
         self.target_bits.store(value.to_bits(), std::sync::atomic::Ordering::Relaxed);
     }
 
-    /// Why the renewal stopped (a refusal, a lost daemon), if it did.
+    /// Why the renewal stopped (a refusal, a lost daemon), if it did; told once.
     pub fn failure(&self) -> Option<ClientError> {
-        self.failure.lock().unwrap_or_else(|p| p.into_inner()).clone()
+        self.failure.lock().unwrap_or_else(|p| p.into_inner()).take()
     }
 }
 

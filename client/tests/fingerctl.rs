@@ -33,6 +33,9 @@ fn fingerctl_speaks_to_a_running_daemon() {
         status = fingerctl(&instance, &["status", "--json"]);
     }
     assert!(status.status.success(), "{}", text(&status.stderr));
+    // One iceoryx2 configuration, set explicitly: nothing of iceoryx2's own (its "No config file
+    // was loaded" warning) reaches a user.
+    assert_eq!(text(&status.stderr), "", "a successful status says nothing on stderr");
     let json: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
     let names: Vec<&str> = json["fingers"].as_array().unwrap().iter().map(|f| f["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["thumb", "index", "middle", "ring", "little"]);

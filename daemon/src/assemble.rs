@@ -20,10 +20,19 @@ use crate::model::valve_flow::{IsoValve, ValvePair};
 use crate::sim::plant::{FingerPlant, FingerPlantParams, SimHand};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
 
+/// Why a configuration does not describe a hardware hand (a validated hardware configuration
+/// always does).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WiringError {
+    #[error("ADC {0:?}: an I2C ADC needs its address")]
+    NoAddress(String),
+    #[error("finger {finger}: no [finger.{table}]")]
+    Unwired { finger: String, table: &'static str },
+}
+
 impl Config {
-    /// What the hardware hand is opened from; an error names a finger that is not wired (a
-    /// validated hardware configuration has none).
-    pub fn hand_spec(&self) -> Result<HandSpec, String> {
+    /// What the hardware hand is opened from; an error names a finger that is not wired.
+    pub fn hand_spec(&self) -> Result<HandSpec, WiringError> {
         let h = &self.hardware;
         let adcs = h
             .adcs
@@ -32,7 +41,7 @@ impl Config {
                 let chip = match (adc.kind.mcp(), adc.kind.ads(), adc.address) {
                     (Some(chip), _, _) => AdcChip::Mcp320x { chip, speed_hz: adc.speed_hz, vref_v: adc.vref_v },
                     (None, Some(chip), Some(address)) => AdcChip::Ads1x15 { chip, address },
-                    _ => return Err(format!("ADC {:?}: an I2C ADC needs its address", adc.name)),
+                    _ => return Err(WiringError::NoAddress(adc.name.clone())),
                 };
                 Ok(AdcSpec {
                     name: adc.name.clone(),
@@ -41,13 +50,14 @@ impl Config {
                     min_sweep_s: 1.0 / adc.sample_hz,
                 })
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_, WiringError>>()?;
         let fingers = self
             .fingers
             .iter()
             .map(|f| {
-                let v = f.valves.as_ref().ok_or_else(|| format!("finger {}: no [finger.valves]", f.name))?;
-                let sensor = f.sensor.as_ref().ok_or_else(|| format!("finger {}: no [finger.sensor]", f.name))?;
+                let unwired = |table| WiringError::Unwired { finger: f.name.clone(), table };
+                let v = f.valves.as_ref().ok_or_else(|| unwired("valves"))?;
+                let sensor = f.sensor.as_ref().ok_or_else(|| unwired("sensor"))?;
                 Ok(FingerWiring {
                     valves: FingerValveLines {
                         finger: f.name.clone(),
@@ -62,7 +72,7 @@ impl Config {
                     },
                 })
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_, WiringError>>()?;
         Ok(HandSpec {
             shutdown: match h.shutdown {
                 ShutdownValves::Vent => ValveCommand::Vent,

@@ -1,26 +1,55 @@
 //! `fingerd calibrate`: reads a table of (pressure MPa, angle deg) and fits the finger's map.
 
-use crate::model::angle_map::{QuadraticFit, fit_quadratic};
+use crate::model::angle_map::{FitError, QuadraticFit, fit_quadratic};
 
 /// The header a calibration table must start with.
 pub const HEADER: [&str; 2] = ["pressure_mpa", "angle_deg"];
 
+/// Why a calibration table could not be read; `at` is the file and the line (`table.csv:3`).
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("{source_name}: {source}")]
+    Csv {
+        source_name: String,
+        #[source]
+        source: csv::Error,
+    },
+    #[error("{at}: the header must be `{}`, got `{got}`", HEADER.join(","))]
+    Header { at: String, got: String },
+    #[error("{at}: expected 2 fields (pressure_mpa,angle_deg), got {count}")]
+    FieldCount { at: String, count: usize },
+    #[error("{at}: {field} {text:?} is not a number")]
+    NotANumber { at: String, field: &'static str, text: String },
+    #[error("{at}: {field} {text:?} is not finite")]
+    NotFinite { at: String, field: &'static str, text: String },
+    #[error("{at}: pressure_mpa {pressure_mpa} must lie in [0, 10] MPa (gauge)")]
+    PressureRange { at: String, pressure_mpa: f64 },
+    #[error("{source_name}: no data rows after the header")]
+    NoRows { source_name: String },
+}
+
+/// Why a table gives no usable angle map.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    #[error(transparent)]
+    Fit(#[from] FitError),
+    #[error("the fit θ = {mu1:.4}·p² + {mu2:.4}·p does not increase with pressure: check the table")]
+    NotIncreasing { mu1: f64, mu2: f64 },
+}
+
 /// Reads a calibration table; errors name the file and the line.
-pub fn read_table(text: &str, source_name: &str) -> Result<Vec<(f64, f64)>, String> {
+pub fn read_table(text: &str, source_name: &str) -> Result<Vec<(f64, f64)>, TableError> {
     let mut reader =
         csv::ReaderBuilder::new().has_headers(false).trim(csv::Trim::All).flexible(true).from_reader(text.as_bytes());
     let mut points = Vec::new();
     for (index, record) in reader.records().enumerate() {
-        let record = record.map_err(|e| format!("{source_name}: {e}"))?;
+        let record = record.map_err(|source| TableError::Csv { source_name: source_name.to_owned(), source })?;
         let line = record.position().map_or(index as u64 + 1, |p| p.line());
+        let at = || format!("{source_name}:{line}");
         let fields: Vec<&str> = record.iter().collect();
         if index == 0 {
             if fields != HEADER {
-                return Err(format!(
-                    "{source_name}:{line}: the header must be `{}`, got `{}`",
-                    HEADER.join(","),
-                    fields.join(",")
-                ));
+                return Err(TableError::Header { at: at(), got: fields.join(",") });
             }
             continue;
         }
@@ -28,29 +57,26 @@ pub fn read_table(text: &str, source_name: &str) -> Result<Vec<(f64, f64)>, Stri
             continue;
         }
         if fields.len() != 2 {
-            return Err(format!(
-                "{source_name}:{line}: expected 2 fields (pressure_mpa,angle_deg), got {}",
-                fields.len()
-            ));
+            return Err(TableError::FieldCount { at: at(), count: fields.len() });
         }
-        let number = |name: &str, text: &str| -> Result<f64, String> {
+        let number = |field: &'static str, text: &str| -> Result<f64, TableError> {
             let value: f64 =
-                text.parse().map_err(|_| format!("{source_name}:{line}: {name} {text:?} is not a number"))?;
+                text.parse().map_err(|_| TableError::NotANumber { at: at(), field, text: text.to_owned() })?;
             if value.is_finite() {
                 Ok(value)
             } else {
-                Err(format!("{source_name}:{line}: {name} {text:?} is not finite"))
+                Err(TableError::NotFinite { at: at(), field, text: text.to_owned() })
             }
         };
         let pressure = number("pressure_mpa", fields[0])?;
         let angle = number("angle_deg", fields[1])?;
         if !(0.0..=10.0).contains(&pressure) {
-            return Err(format!("{source_name}:{line}: pressure_mpa {pressure} must lie in [0, 10] MPa (gauge)"));
+            return Err(TableError::PressureRange { at: at(), pressure_mpa: pressure });
         }
         points.push((pressure, angle));
     }
     if points.is_empty() {
-        return Err(format!("{source_name}: no data rows after the header"));
+        return Err(TableError::NoRows { source_name: source_name.to_owned() });
     }
     Ok(points)
 }
@@ -61,8 +87,8 @@ pub fn read_table(text: &str, source_name: &str) -> Result<Vec<(f64, f64)>, Stri
 /// from the origin to θ(p_dz) (see `angle_map`), bend that quadratic: so the dead zone is also
 /// searched, the points below it fitted on its line and those above on the quadratic, and the
 /// search's fit is taken where it halves the squared error.
-pub fn fit_table(points: &[(f64, f64)]) -> Result<(QuadraticFit, f64), String> {
-    let fit = fit_quadratic(points).map_err(|e| e.to_string())?;
+pub fn fit_table(points: &[(f64, f64)]) -> Result<(QuadraticFit, f64), CalibrationError> {
+    let fit = fit_quadratic(points)?;
     let quadratic = (fit, if fit.mu2 >= 0.0 { 0.0 } else { 2.0 * -fit.mu2 / fit.mu1 });
     let (fit, dead_zone_mpa) = match fit_with_dead_zone(points) {
         Some((piecewise, dead_zone)) if piecewise.rmse_deg.powi(2) < 0.5 * fit.rmse_deg.powi(2) => {
@@ -71,10 +97,7 @@ pub fn fit_table(points: &[(f64, f64)]) -> Result<(QuadraticFit, f64), String> {
         _ => quadratic,
     };
     if fit.mu1 < 0.0 || (fit.mu1 == 0.0 && fit.mu2 <= 0.0) {
-        return Err(format!(
-            "the fit θ = {:.4}·p² + {:.4}·p does not increase with pressure: check the table",
-            fit.mu1, fit.mu2
-        ));
+        return Err(CalibrationError::NotIncreasing { mu1: fit.mu1, mu2: fit.mu2 });
     }
     Ok((fit, dead_zone_mpa))
 }
@@ -184,12 +207,12 @@ mod tests {
 
     #[test]
     fn errors_carry_line_numbers() {
-        assert!(read_table("p,a\n", "t.csv").unwrap_err().contains("t.csv:1: the header"));
-        let e = read_table("pressure_mpa,angle_deg\n0.1,1\n0.2,abc\n", "t.csv").unwrap_err();
+        assert!(read_table("p,a\n", "t.csv").unwrap_err().to_string().contains("t.csv:1: the header"));
+        let e = read_table("pressure_mpa,angle_deg\n0.1,1\n0.2,abc\n", "t.csv").unwrap_err().to_string();
         assert!(e.starts_with("t.csv:3: angle_deg"), "{e}");
-        let e = read_table("pressure_mpa,angle_deg\n0.1,1,3\n", "t.csv").unwrap_err();
+        let e = read_table("pressure_mpa,angle_deg\n0.1,1,3\n", "t.csv").unwrap_err().to_string();
         assert!(e.starts_with("t.csv:2: expected 2 fields"), "{e}");
-        let e = read_table("pressure_mpa,angle_deg\n-0.1,1\n", "t.csv").unwrap_err();
+        let e = read_table("pressure_mpa,angle_deg\n-0.1,1\n", "t.csv").unwrap_err().to_string();
         assert!(e.starts_with("t.csv:2: pressure_mpa"), "{e}");
     }
 }

@@ -88,6 +88,18 @@ enum Failure {
     Runtime(String),
 }
 
+impl Failure {
+    /// Bad input, in the error's own words.
+    fn input(error: impl std::fmt::Display) -> Self {
+        Self::Input(error.to_string())
+    }
+
+    /// A failure while doing valid work, in the error's own words.
+    fn runtime(error: impl std::fmt::Display) -> Self {
+        Self::Runtime(error.to_string())
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     softfinger::logging::init(softfinger::logging::DAEMON_DEFAULT);
@@ -125,8 +137,8 @@ fn simulate(
     finger_name: Option<&str>,
 ) -> Result<(), Failure> {
     let config = load_config(config_path)?;
-    let finger = config.finger(finger_name).map_err(Failure::Input)?;
-    let scenario = Scenario::resolve(scenario_name, finger).map_err(|e| Failure::Input(e.to_string()))?;
+    let finger = config.finger(finger_name).map_err(Failure::input)?;
+    let scenario = Scenario::resolve(scenario_name, finger).map_err(Failure::input)?;
     if let Some(s) = supply_kpa
         && !(s.is_finite() && s > 0.0 && s <= 1000.0)
     {
@@ -141,16 +153,16 @@ fn simulate(
     let name = scenario.output_name();
     let csv_path = out.join(format!("{name}.csv"));
     let png_path = out.join(format!("{name}.png"));
-    outputs::write_csv(&csv_path, &rows).map_err(Failure::Runtime)?;
+    outputs::write_csv(&csv_path, &rows).map_err(Failure::runtime)?;
     if let Some(warning) =
         outputs::write_plot(&png_path, &rows, &format!("{name}: {}, supply {supply} kPa, seed {seed}", law.name()))
-            .map_err(Failure::Runtime)?
+            .map_err(Failure::runtime)?
     {
         eprintln!("fingerd: warning: {warning}");
     }
     let figures = metrics::compute(&rows, &scenario);
     println!("wrote {} ({} rows) and {}", csv_path.display(), summary.periods, png_path.display());
-    let mut json = serde_json::to_value(&figures).map_err(|e| Failure::Runtime(e.to_string()))?;
+    let mut json = serde_json::to_value(&figures).map_err(Failure::runtime)?;
     let extra = serde_json::json!({
         "scenario": name,
         "controller": law.name(),
@@ -189,8 +201,8 @@ fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, 
         ),
         None => (SIM_CONFIG.to_owned(), "config/sim.toml (built in)".to_owned()),
     };
-    let config = Config::parse(&text, &source_name).map_err(|e| Failure::Input(e.to_string()))?;
-    let finger = config.finger(finger_name).map_err(Failure::Input)?;
+    let config = Config::parse(&text, &source_name).map_err(Failure::input)?;
+    let finger = config.finger(finger_name).map_err(Failure::input)?;
     if let Some(path) = config_path
         && same_file(path, out)
     {
@@ -204,8 +216,8 @@ fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, 
         softfinger::config::BackendKind::Hardware => commission::commission_hardware(&config, finger),
     }
     .map_err(|e| Failure::Runtime(format!("commissioning {:?}: {e}", finger.name)))?;
-    let edited = commission::config_edit::with_model(&text, &source_name, &finger.name, &found)
-        .map_err(|e| Failure::Input(e.to_string()))?;
+    let edited =
+        commission::config_edit::with_model(&text, &source_name, &finger.name, &found).map_err(Failure::input)?;
     std::fs::write(out, edited).map_err(|e| Failure::Runtime(format!("{}: {e}", out.display())))?;
     println!(
         "finger {:?}: K1 C = {:.3e} m³/(s·Pa), b = {:.3}; K2 C = {:.3e}, b = {:.3}; delay {:.2} ms (opening {:.2} ms); \
@@ -227,7 +239,7 @@ fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, 
         found.volume_ml,
         out.display()
     );
-    let mut json = serde_json::to_value(found).map_err(|e| Failure::Runtime(e.to_string()))?;
+    let mut json = serde_json::to_value(found).map_err(Failure::runtime)?;
     if let Some(object) = json.as_object_mut() {
         object.insert("finger".into(), finger.name.clone().into());
         object.insert("out".into(), out.display().to_string().into());
@@ -246,7 +258,7 @@ fn load_config(path: Option<&Path>) -> Result<Config, Failure> {
         Some(path) => Config::load(path),
         None => Config::parse(SIM_CONFIG, "config/sim.toml (built in)"),
     }
-    .map_err(|e| Failure::Input(e.to_string()))
+    .map_err(Failure::input)
 }
 
 fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failure> {
@@ -254,14 +266,14 @@ fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failu
     let instance = instance
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
         .unwrap_or_else(|| softfinger_shared::service::DEFAULT_INSTANCE.to_owned());
-    softfinger_shared::iceoryx_config(&instance).map_err(Failure::Input)?;
-    softfinger::daemon::run::run(&config, &instance).map_err(|e| Failure::Runtime(e.to_string()))
+    softfinger_shared::iceoryx_config(&instance).map_err(Failure::input)?;
+    softfinger::daemon::run::run(&config, &instance).map_err(Failure::runtime)
 }
 
 fn calibrate_table(path: &Path) -> Result<(), Failure> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| Failure::Input(format!("{name}: cannot read: {e}")))?;
-    let points = calibrate::read_table(&text, &name).map_err(Failure::Input)?;
+    let points = calibrate::read_table(&text, &name).map_err(Failure::input)?;
     let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(|e| Failure::Input(format!("{name}: {e}")))?;
     println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &name));
     println!("{}", calibrate::json(&fit, dead_zone_mpa));
@@ -269,7 +281,7 @@ fn calibrate_table(path: &Path) -> Result<(), Failure> {
 }
 
 fn check_config(path: &Path) -> Result<(), Failure> {
-    let config = Config::load(path).map_err(|e| Failure::Input(e.to_string()))?;
+    let config = Config::load(path).map_err(Failure::input)?;
     let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
     let backend = match config.hardware.backend {
         softfinger::config::BackendKind::Sim => "the simulated plant".to_owned(),

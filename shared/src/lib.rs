@@ -178,6 +178,9 @@ bitflags::bitflags! {
         /// The loop stopped cycling for `loop.stall_ms`: the supervisor set the valves to their
         /// shutdown values from its own thread. Latched on every finger until cleared.
         const LOOP_STALLED = 1 << 8;
+        /// The backend refused a valve write (the GPIO ioctl failed): the bank tried to leave its
+        /// lines at their shutdown values. Latched on every finger until cleared.
+        const VALVE_WRITE_FAILED = 1 << 9;
     }
 }
 
@@ -194,9 +197,10 @@ pub mod fault {
     pub const SENSOR_STALE: u32 = Faults::SENSOR_STALE.bits();
     pub const SENSOR_BAD_ZERO: u32 = Faults::SENSOR_BAD_ZERO.bits();
     pub const LOOP_STALLED: u32 = Faults::LOOP_STALLED.bits();
+    pub const VALVE_WRITE_FAILED: u32 = Faults::VALVE_WRITE_FAILED.bits();
 
     /// Each bit and its name, for logs and tools.
-    pub const NAMES: [(u32, &str); 9] = [
+    pub const NAMES: [(u32, &str); 10] = [
         (SENSOR_INVALID, "sensor invalid"),
         (OVER_PRESSURE, "over pressure"),
         (LEASE_EXPIRED, "lease expired"),
@@ -206,6 +210,7 @@ pub mod fault {
         (SENSOR_STALE, "no new conversion"),
         (SENSOR_BAD_ZERO, "bad zero at start"),
         (LOOP_STALLED, "loop stalled"),
+        (VALVE_WRITE_FAILED, "valve write failed"),
     ];
 
     /// The names of the bits set in `flags`, joined by ", ".
@@ -364,20 +369,26 @@ pub fn live_daemons(config: &iceoryx2::config::Config) -> usize {
 /// The iceoryx2 configuration of an instance: every service of one daemon, and of the clients that
 /// speak to it, lives under a prefix of its own in /dev/shm, so that several daemons and test runs
 /// share a machine without seeing each other.
-pub fn iceoryx_config(instance: &str) -> Result<iceoryx2::config::Config, String> {
+pub fn iceoryx_config(instance: &str) -> Result<iceoryx2::config::Config, InstanceNameError> {
     let valid = !instance.is_empty()
         && instance.len() <= 32
         && instance.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    let refused = || InstanceNameError(instance.to_owned());
     if !valid {
-        return Err(format!("instance {instance:?} must be 1 to 32 ASCII letters, digits, '_' or '-'"));
+        return Err(refused());
     }
     let mut config = iceoryx2::config::Config::default();
     config.global.prefix = <iceoryx2::prelude::FileName as iceoryx2::prelude::SemanticString<_>>::new(
         format!("sf_{instance}_").as_bytes(),
     )
-    .map_err(|e| format!("instance {instance:?}: {e:?}"))?;
+    .map_err(|_| refused())?;
     Ok(config)
 }
+
+/// An instance name that cannot name a daemon's services.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("instance {0:?} must be 1 to 32 ASCII letters, digits, '_' or '-'")]
+pub struct InstanceNameError(pub String);
 
 #[cfg(test)]
 mod tests {

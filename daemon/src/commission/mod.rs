@@ -49,12 +49,16 @@ pub struct Identified {
 }
 
 /// Why commissioning could not finish.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum CommissionError {
     #[error(transparent)]
     Experiment(#[from] procedure::ExperimentError),
+    #[error("the hardware configuration: {0}")]
+    Wiring(#[from] crate::assemble::WiringError),
     #[error("the hardware failed: {0}")]
-    Hardware(String),
+    Hardware(#[from] crate::hw::error::HwError),
+    #[error("the hardware failed: {0}")]
+    Access(#[from] crate::interface::HardwareError),
     #[error("{0}: the record does not determine it (a valve that moves no air, or a sensor that does not move?)")]
     Unidentified(&'static str),
 }
@@ -107,10 +111,9 @@ pub fn run<B: ValveBank + PressureInputs>(
     let mut experiment = Experiment::new(steps, ceiling_pa, period_s);
     let mut measured = vec![0.0; fingers];
     let mut commands = vec![ValveCommand::Vent; fingers];
-    let hardware = |e: crate::interface::HardwareError| CommissionError::Hardware(e.to_string());
     let outcome = loop {
         if let Err(e) = hand.read(&mut measured) {
-            break Err(hardware(e));
+            break Err(CommissionError::from(e));
         }
         match experiment.step(measured[index]) {
             Ok(Some(command)) => commands[index] = command,
@@ -118,12 +121,12 @@ pub fn run<B: ValveBank + PressureInputs>(
             Err(e) => break Err(e.into()),
         }
         if let Err(e) = hand.write(&commands) {
-            break Err(hardware(e));
+            break Err(CommissionError::from(e));
         }
         pace(hand);
     };
     commands.fill(ValveCommand::Vent);
-    let vented = hand.write(&commands).map_err(hardware);
+    let vented = hand.write(&commands);
     outcome?;
     vented?;
     Ok(experiment.into_record())
@@ -198,8 +201,7 @@ pub fn commission_simulated(config: &Config, finger: &FingerConfig, seed: u64) -
 /// Commissions finger `finger` of `config` on the real valves and sensor (the daemon stopped), one
 /// period of the loop's rate at a time; the other fingers are held vented.
 pub fn commission_hardware(config: &Config, finger: &FingerConfig) -> Result<Identified, CommissionError> {
-    let spec = config.hand_spec().map_err(CommissionError::Hardware)?;
-    let mut hand = crate::hw::hardware_hand::HardwareHand::open(&spec).map_err(CommissionError::Hardware)?;
+    let mut hand = crate::hw::hardware_hand::HardwareHand::open(&config.hand_spec()?)?;
     let index = config.fingers.iter().position(|f| f.name == finger.name).unwrap_or(0);
     let supply = config.supply.pressure_kpa;
     let period = config.period_s();

@@ -282,15 +282,24 @@ impl Config {
     }
 
     /// The finger of that name, or the first one.
-    pub fn finger(&self, name: Option<&str>) -> Result<&FingerConfig, String> {
+    pub fn finger(&self, name: Option<&str>) -> Result<&FingerConfig, NoSuchFinger> {
         match name {
-            None => self.fingers.first().ok_or_else(|| "the configuration has no [[finger]]".to_owned()),
-            Some(name) => self.fingers.iter().find(|f| f.name == name).ok_or_else(|| {
-                let names: Vec<&str> = self.fingers.iter().map(|f| f.name.as_str()).collect();
-                format!("no finger named {name:?}; the configuration has {names:?}")
+            None => self.fingers.first().ok_or(NoSuchFinger::NoFingers),
+            Some(name) => self.fingers.iter().find(|f| f.name == name).ok_or_else(|| NoSuchFinger::Named {
+                name: name.to_owned(),
+                names: self.fingers.iter().map(|f| f.name.clone()).collect(),
             }),
         }
     }
+}
+
+/// A finger asked for that the configuration does not have.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoSuchFinger {
+    #[error("the configuration has no [[finger]]")]
+    NoFingers,
+    #[error("no finger named {name:?}; the configuration has {names:?}")]
+    Named { name: String, names: Vec<String> },
 }
 
 impl FingerConfig {

@@ -186,15 +186,17 @@ pub fn reference_tables() -> [(&'static str, String); 7] {
     ]
 }
 
+/// A section heading config/README.md lacks.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("no heading starting with {0:?}")]
+pub struct MissingHeading(&'static str);
+
 /// `text` (config/README.md) with the table after each section's heading replaced by the one the
 /// code declares; an error names a heading that is missing.
-pub fn with_reference_tables(text: &str) -> Result<String, String> {
+pub fn with_reference_tables(text: &str) -> Result<String, MissingHeading> {
     let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
     for (heading, table) in reference_tables() {
-        let at = lines
-            .iter()
-            .position(|line| line.starts_with(heading))
-            .ok_or_else(|| format!("no heading starting with {heading:?}"))?;
+        let at = lines.iter().position(|line| line.starts_with(heading)).ok_or(MissingHeading(heading))?;
         let start = at + 1;
         let end = start + lines[start..].iter().take_while(|line| line.starts_with('|')).count();
         lines.splice(start..end, table.lines().map(str::to_owned));

@@ -54,7 +54,7 @@ fn remove_stale_resources(config: &iceoryx2::config::Config) {
 /// the instance left. A service that outlived its daemon because a client still holds it is opened
 /// again with the same QoS (only the daemon ever creates them, so the QoS always agree).
 pub fn create(instance: &str) -> Result<Ports, CommsError> {
-    let config = iceoryx_config(instance).map_err(CommsError::Instance)?;
+    let config = iceoryx_config(instance)?;
     remove_stale_resources(&config);
     if softfinger_shared::live_daemons(&config) > 0 {
         return Err(CommsError::AlreadyRunning { instance: instance.to_owned() });
@@ -139,8 +139,8 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
 pub enum CommsError {
     #[error("instance {instance:?} already has a running fingerd")]
     AlreadyRunning { instance: String },
-    #[error("{0}")]
-    Instance(String),
+    #[error(transparent)]
+    Instance(#[from] softfinger_shared::InstanceNameError),
     #[error("iceoryx2 {what} of instance {instance:?}: {source}")]
     Iceoryx {
         what: &'static str,

@@ -24,8 +24,10 @@ use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loo
 pub enum RunError {
     #[error("installing the handler of signal {signal}: {source}")]
     Signal { signal: i32, source: std::io::Error },
+    #[error("the hardware configuration: {0}")]
+    Wiring(#[from] crate::assemble::WiringError),
     #[error("the hardware backend: {0}")]
-    Hardware(String),
+    Hardware(#[from] crate::hw::error::HwError),
     #[error(transparent)]
     Comms(#[from] comms::CommsError),
     #[error("starting the {what} thread: {source}")]
@@ -79,8 +81,7 @@ pub fn run(config: &Config, instance: &str) -> Result<(), RunError> {
             serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO, stop)
         }
         BackendKind::Hardware => {
-            let spec = config.hand_spec().map_err(RunError::Hardware)?;
-            let backend = HardwareHand::open(&spec).map_err(RunError::Hardware)?;
+            let backend = HardwareHand::open(&config.hand_spec()?)?;
             let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);
             serve(config, instance, backend, "the hardware backend", vent, stop)
         }

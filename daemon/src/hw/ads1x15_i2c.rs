@@ -11,6 +11,7 @@ use i2cdev::core::I2CDevice;
 use i2cdev::linux::LinuxI2CDevice;
 
 use crate::hw::adc::{ADS_CONFIG, ADS_CONVERSION, Ads1x15, swap_word};
+use crate::hw::error::HwError;
 use crate::hw::sampler::AdcDevice;
 
 pub struct Ads1x15I2c {
@@ -27,16 +28,23 @@ fn io_error(e: i2cdev::linux::LinuxI2CError) -> std::io::Error {
 impl Ads1x15I2c {
     /// Opens the converter at `address` on `bus` (`/dev/i2c-N`) and starts it on the first channel;
     /// an absent device fails here, naming the bus and the address.
-    pub fn open(bus: &str, address: u16, chip: Ads1x15, channels: &[u8]) -> Result<Self, String> {
-        if channels.is_empty() || channels.iter().any(|&c| chip.continuous_config(c).is_none()) {
-            return Err(format!("{bus}: {chip:?} at {address:#04x} has channels 0–3, got {channels:?}"));
+    pub fn open(bus: &str, address: u16, chip: Ads1x15, channels: &[u8]) -> Result<Self, HwError> {
+        if let Some(&channel) = channels.iter().find(|&&c| chip.continuous_config(c).is_none()) {
+            let chip = format!("{chip:?} at {address:#04x}");
+            return Err(HwError::NoChannel { device: bus.to_owned(), chip, channel, channels: "0–3".into() });
         }
-        let device = LinuxI2CDevice::new(bus, address)
-            .map_err(|e| format!("cannot open I2C device {address:#04x} on {bus}: {e}"))?;
+        if channels.is_empty() {
+            return Err(HwError::ChannelCount { device: bus.to_owned(), max: 4, count: 0 });
+        }
+        let device = LinuxI2CDevice::new(bus, address).map_err(|source| HwError::OpenI2c {
+            bus: bus.to_owned(),
+            address,
+            source,
+        })?;
         // 10 % over the nominal conversion time: the ADS1x15's oscillator is specified to ±10 %.
         let conversion = Duration::from_secs_f64(1.1 / chip.samples_per_s());
         let mut adc = Self { device, chip, channels: channels.to_vec(), conversion };
-        adc.select(channels[0]).map_err(|e| format!("no ADC answers at {address:#04x} on {bus}: {e}"))?;
+        adc.select(channels[0]).map_err(|source| HwError::NoAnswer { bus: bus.to_owned(), address, source })?;
         Ok(adc)
     }
 

@@ -12,6 +12,7 @@ use std::sync::{Arc, Mutex};
 
 use gpio_cdev::{Chip, LineRequestFlags, MultiLineHandle};
 
+use crate::hw::error::HwError;
 use crate::interface::ValveCommand;
 use crate::interface::{EmergencyStop, HardwareError, ValveBank};
 
@@ -72,7 +73,7 @@ pub fn release_held_lines() {
 }
 
 /// The path of a chip given as a path, a device name or a label.
-fn chip_path(chip: &str) -> Result<String, String> {
+fn chip_path(chip: &str) -> Result<String, HwError> {
     if chip.starts_with('/') {
         return Ok(chip.to_owned());
     }
@@ -84,7 +85,7 @@ fn chip_path(chip: &str) -> Result<String, String> {
         .iter()
         .find(|c| c.label() == chip)
         .map(|c| c.path().display().to_string())
-        .ok_or_else(|| format!("no GPIO chip is labelled {chip:?}; the chips here are: {}", describe_chips(&chips)))
+        .ok_or_else(|| HwError::NoChipLabelled { label: chip.to_owned(), chips: describe_chips(&chips) })
 }
 
 /// The GPIO chips this machine has (none when /dev has none).
@@ -102,11 +103,11 @@ fn describe_chips(chips: &[Chip]) -> String {
 }
 
 /// The offset of `line` on `chip`, checked to exist and to be free.
-fn resolve_line(chip: &mut Chip, path: &str, line: &LineId, what: &str) -> Result<u32, String> {
+fn resolve_line(chip: &mut Chip, path: &str, line: &LineId) -> Result<u32, HwError> {
     let offset = match line {
         LineId::Offset(offset) => {
             if *offset >= chip.num_lines() {
-                return Err(format!("{what}: {path} has no line {offset} (it has {} lines)", chip.num_lines()));
+                return Err(HwError::NoLineAt { path: path.to_owned(), offset: *offset, lines: chip.num_lines() });
             }
             *offset
         }
@@ -114,18 +115,17 @@ fn resolve_line(chip: &mut Chip, path: &str, line: &LineId, what: &str) -> Resul
             .lines()
             .find(|l| l.info().is_ok_and(|info| info.name() == Some(name.as_str())))
             .map(|l| l.offset())
-            .ok_or_else(|| format!("{what}: {path} has no line named {name:?}"))?,
+            .ok_or_else(|| HwError::NoLineNamed { path: path.to_owned(), name: name.clone() })?,
     };
-    let info = chip
-        .get_line(offset)
-        .and_then(|l| l.info())
-        .map_err(|e| format!("{what}: reading line {offset} of {path}: {e}"))?;
+    let info = chip.get_line(offset).and_then(|l| l.info()).map_err(|source| HwError::LineInfo {
+        path: path.to_owned(),
+        offset,
+        source,
+    })?;
     // The v1 uAPI flags every requested line "kernel", whoever holds it; the consumer names it.
     if info.is_kernel() {
-        return Err(format!(
-            "{what}: line {offset} of {path} is busy (used by {:?})",
-            info.consumer().unwrap_or("an unnamed consumer")
-        ));
+        let consumer = info.consumer().unwrap_or("an unnamed consumer").to_owned();
+        return Err(HwError::LineBusy { path: path.to_owned(), offset, consumer });
     }
     Ok(offset)
 }
@@ -143,7 +143,7 @@ impl FingerSlots {
 
 impl GpioValveBank {
     /// Requests every finger's lines, set to `shutdown`. Errors name the finger, the chip and the line.
-    pub fn open(fingers: &[FingerValveLines], shutdown: ValveCommand, consumer: &str) -> Result<Self, String> {
+    pub fn open(fingers: &[FingerValveLines], shutdown: ValveCommand, consumer: &str) -> Result<Self, HwError> {
         struct Pending {
             path: String,
             chip: Chip,
@@ -152,27 +152,24 @@ impl GpioValveBank {
         let mut pending: Vec<Pending> = Vec::new();
         let mut slots = Vec::with_capacity(fingers.len());
         for finger in fingers {
-            let path = chip_path(&finger.chip).map_err(|e| format!("finger {}: {e}", finger.finger))?;
+            let path = chip_path(&finger.chip).map_err(|e| e.of_finger(&finger.finger))?;
             let index = match pending.iter().position(|p| p.path == path) {
                 Some(index) => index,
                 None => {
-                    let chip = Chip::new(&path).map_err(|e| {
-                        format!(
-                            "finger {}: cannot open GPIO chip {path}: {e}; the chips here are: {}",
-                            finger.finger,
-                            describe_chips(&chips_here())
-                        )
+                    let chip = Chip::new(&path).map_err(|source| {
+                        HwError::OpenChip { path: path.clone(), chips: describe_chips(&chips_here()), source }
+                            .of_finger(&finger.finger)
                     })?;
                     pending.push(Pending { path: path.clone(), chip, offsets: Vec::new() });
                     pending.len() - 1
                 }
             };
             let p = &mut pending[index];
-            let mut slot = |line: &LineId, valve: &str| -> Result<usize, String> {
-                let what = format!("finger {} {valve}", finger.finger);
-                let offset = resolve_line(&mut p.chip, &p.path, line, &what)?;
+            let mut slot = |line: &LineId, valve: &'static str| -> Result<usize, HwError> {
+                let offset = resolve_line(&mut p.chip, &p.path, line).map_err(|e| e.of_valve(&finger.finger, valve))?;
                 if p.offsets.contains(&offset) {
-                    return Err(format!("{what}: line {offset} of {} is already another valve's", p.path));
+                    let taken = HwError::LineTaken { path: p.path.clone(), offset };
+                    return Err(taken.of_valve(&finger.finger, valve));
                 }
                 p.offsets.push(offset);
                 Ok(p.offsets.len() - 1)
@@ -191,7 +188,7 @@ impl GpioValveBank {
                 .chip
                 .get_lines(&p.offsets)
                 .and_then(|lines| lines.request(LineRequestFlags::OUTPUT, &values, consumer))
-                .map_err(|e| format!("requesting lines {:?} of {} as outputs: {e}", p.offsets, p.path))?;
+                .map_err(|source| HwError::RequestLines { path: p.path.clone(), offsets: p.offsets.clone(), source })?;
             chips.push(ChipLines { handle: Arc::new(handle), values });
         }
         Ok(Self { chips, fingers: slots, shutdown })
@@ -297,7 +294,7 @@ mod tests {
             k1: LineId::Offset(0),
             k2: LineId::Offset(1),
         }];
-        let error = GpioValveBank::open(&lines, ValveCommand::Vent, "test").err().expect("no such chip");
+        let error = GpioValveBank::open(&lines, ValveCommand::Vent, "test").err().expect("no such chip").to_string();
         assert!(error.contains("finger thumb") && error.contains("/dev/gpiochip-that-does-not-exist"), "{error}");
     }
 

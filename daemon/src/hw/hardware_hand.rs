@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use crate::hw::adc::{Ads1x15, Mcp320x, shortest_sweep_s};
 use crate::hw::ads1x15_i2c::Ads1x15I2c;
+use crate::hw::error::HwError;
 use crate::hw::gpio_valves::{FingerValveLines, GpioValveBank};
 use crate::hw::mcp320x_spi::Mcp320xSpi;
 use crate::hw::pressure_sensor::{SensorChannel, Transfer};
@@ -94,16 +95,16 @@ pub struct HardwareHand {
     fingers: usize,
 }
 
-fn open_adc(adc: &AdcSpec, channels: &[u8]) -> Result<Box<dyn AdcDevice>, String> {
-    let at = format!("ADC {:?}", adc.name);
-    Ok(match adc.chip {
+fn open_adc(adc: &AdcSpec, channels: &[u8]) -> Result<Box<dyn AdcDevice>, HwError> {
+    let opened: Result<Box<dyn AdcDevice>, HwError> = match adc.chip {
         AdcChip::Mcp320x { chip, speed_hz, vref_v } => {
-            Box::new(Mcp320xSpi::open(&adc.device, chip, speed_hz, vref_v, channels).map_err(|e| format!("{at}: {e}"))?)
+            Mcp320xSpi::open(&adc.device, chip, speed_hz, vref_v, channels).map(|d| Box::new(d) as _)
         }
         AdcChip::Ads1x15 { chip, address } => {
-            Box::new(Ads1x15I2c::open(&adc.device, address, chip, channels).map_err(|e| format!("{at}: {e}"))?)
+            Ads1x15I2c::open(&adc.device, address, chip, channels).map(|d| Box::new(d) as _)
         }
-    })
+    };
+    opened.map_err(|e| e.of_adc(&adc.name))
 }
 
 /// A hand whose lines are requested (at their shutdown values) and whose ADCs are open and
@@ -117,14 +118,14 @@ pub struct ConfiguredHand {
 
 impl HardwareHand {
     /// Configures, then activates (the whole start of a hand).
-    pub fn open(spec: &HandSpec) -> Result<Self, String> {
+    pub fn open(spec: &HandSpec) -> Result<Self, HwError> {
         Self::configure(spec)?.activate()
     }
 
     /// The first step of the lifecycle: requests every valve line at its shutdown value and opens
     /// every ADC a finger reads, checking the wiring the kernel can check (missing or busy lines,
     /// absent devices). Nothing moves air yet. Errors name the finger and the device.
-    pub fn configure(spec: &HandSpec) -> Result<ConfiguredHand, String> {
+    pub fn configure(spec: &HandSpec) -> Result<ConfiguredHand, HwError> {
         let lines: Vec<FingerValveLines> = spec.fingers.iter().map(|f| f.valves.clone()).collect();
         let valves = GpioValveBank::open(&lines, spec.shutdown, "fingerd")?;
         let n = spec.fingers.len();
@@ -145,10 +146,10 @@ impl ConfiguredHand {
     /// The second step: vents every finger, waits for the air to leave, starts one sampler per ADC
     /// and waits for every sensor's zero. A sensor that gives no reading is an error naming its
     /// finger; a bad zero is a fault the finger keeps (its readings are invalid).
-    pub fn activate(self) -> Result<HardwareHand, String> {
+    pub fn activate(self) -> Result<HardwareHand, HwError> {
         let ConfiguredHand { spec, mut valves, adcs } = self;
         let n = spec.fingers.len();
-        valves.write(&vec![ValveCommand::Vent; n]).map_err(|e| format!("venting every finger at start: {e}"))?;
+        valves.write(&vec![ValveCommand::Vent; n]).map_err(HwError::VentAtStart)?;
         std::thread::sleep(spec.zero_settle);
 
         let slots: Arc<[SampleSlot]> = (0..n).map(|_| SampleSlot::default()).collect();
@@ -187,9 +188,9 @@ impl ConfiguredHand {
         while !pressures.waiting().is_empty() && Instant::now() < deadline {
             std::thread::sleep(Duration::from_millis(1));
         }
-        let waiting: Vec<&str> = pressures.waiting().iter().map(|&i| spec.fingers[i].valves.finger.as_str()).collect();
+        let waiting: Vec<String> = pressures.waiting().iter().map(|&i| spec.fingers[i].valves.finger.clone()).collect();
         if !waiting.is_empty() {
-            return Err(format!("no pressure reading from finger(s) {waiting:?} at start: is the ADC converting?"));
+            return Err(HwError::NoReading(waiting));
         }
         Ok(HardwareHand { valves, pressures, _samplers: samplers, fingers: n })
     }
@@ -206,7 +207,7 @@ impl PressureInputs for HardwareHand {
         self.pressures.read(gauge_pa)
     }
 
-    fn faults(&self, finger: usize) -> u32 {
+    fn faults(&self, finger: usize) -> softfinger_shared::Faults {
         self.pressures.faults(finger)
     }
 }

@@ -5,6 +5,7 @@
 use spidev::{SpiModeFlags, Spidev, SpidevOptions, SpidevTransfer};
 
 use crate::hw::adc::Mcp320x;
+use crate::hw::error::HwError;
 use crate::hw::sampler::AdcDevice;
 
 /// At most this many channels (an MCP3208's eight).
@@ -20,20 +21,24 @@ pub struct Mcp320xSpi {
 
 impl Mcp320xSpi {
     /// Opens `device` (`/dev/spidevB.C`) at `speed_hz`, SPI mode 0, for `channels`.
-    pub fn open(device: &str, chip: Mcp320x, speed_hz: u32, vref_v: f64, channels: &[u8]) -> Result<Self, String> {
+    pub fn open(device: &str, chip: Mcp320x, speed_hz: u32, vref_v: f64, channels: &[u8]) -> Result<Self, HwError> {
         let mut requests = [[0u8; 3]; MAX_CHANNELS];
         for (request, &channel) in requests.iter_mut().zip(channels) {
-            *request = chip
-                .request(channel)
-                .ok_or_else(|| format!("{device}: {chip:?} has no channel {channel} (0–{})", chip.channels() - 1))?;
+            *request = chip.request(channel).ok_or_else(|| HwError::NoChannel {
+                device: device.to_owned(),
+                chip: format!("{chip:?}"),
+                channel,
+                channels: format!("0–{}", chip.channels() - 1),
+            })?;
         }
         if channels.is_empty() || channels.len() > MAX_CHANNELS {
-            return Err(format!("{device}: 1 to {MAX_CHANNELS} channels, got {}", channels.len()));
+            return Err(HwError::ChannelCount { device: device.to_owned(), max: MAX_CHANNELS, count: channels.len() });
         }
-        let mut spi = Spidev::open(device).map_err(|e| format!("cannot open SPI device {device}: {e}"))?;
+        let device_name = || device.to_owned();
+        let mut spi = Spidev::open(device).map_err(|source| HwError::OpenSpi { device: device_name(), source })?;
         let options =
             SpidevOptions::new().bits_per_word(8).max_speed_hz(speed_hz).mode(SpiModeFlags::SPI_MODE_0).build();
-        spi.configure(&options).map_err(|e| format!("configuring SPI device {device}: {e}"))?;
+        spi.configure(&options).map_err(|source| HwError::ConfigureSpi { device: device_name(), source })?;
         Ok(Self { spi, vref_v, channels: channels.to_vec(), requests, responses: [[0; 3]; MAX_CHANNELS] })
     }
 }

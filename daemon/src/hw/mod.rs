@@ -4,6 +4,7 @@
 
 pub mod adc;
 pub mod ads1x15_i2c;
+pub mod error;
 pub mod gpio_valves;
 pub mod hardware_hand;
 pub mod mcp320x_spi;

@@ -8,8 +8,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 
-use softfinger_shared::fault;
+use softfinger_shared::{Faults, fault};
 
+use crate::hw::error::HwError;
 use crate::hw::pressure_sensor::{SensorChannel, SensorFault};
 use crate::interface::{HardwareError, PressureInputs};
 use crate::rt::clock::{Clock, MonotonicClock};
@@ -72,9 +73,10 @@ impl Sampler {
         slots: Arc<[SampleSlot]>,
         min_sweep_ns: u64,
         (priority, cpu): (u8, Option<usize>),
-    ) -> Result<Self, String> {
+    ) -> Result<Self, HwError> {
         let stop = Arc::new(AtomicBool::new(false));
         let thread_stop = Arc::clone(&stop);
+        let adc = name.clone();
         let thread = std::thread::Builder::new()
             .name(format!("fingerd-{name}"))
             .spawn(move || {
@@ -111,7 +113,7 @@ impl Sampler {
                     }
                 }
             })
-            .map_err(|e| format!("starting the sampler thread: {e}"))?;
+            .map_err(|source| HwError::SamplerThread { adc, source })?;
         Ok(Self { stop, thread: Some(thread) })
     }
 }
@@ -169,8 +171,8 @@ impl PressureInputs for SampledPressures {
         Ok(())
     }
 
-    fn faults(&self, finger: usize) -> u32 {
-        self.faults.get(finger).copied().unwrap_or(0)
+    fn faults(&self, finger: usize) -> Faults {
+        Faults::from_bits_truncate(self.faults.get(finger).copied().unwrap_or(0))
     }
 }
 
@@ -271,7 +273,7 @@ mod tests {
             inputs.read(&mut p).unwrap();
             p[0].is_nan()
         });
-        assert_ne!(inputs.faults(0) & fault::SENSOR_READ_ERROR, 0);
+        assert!(inputs.faults(0).contains(Faults::SENSOR_READ_ERROR));
         fail.store(false, Ordering::Relaxed);
         wait_for(|| {
             inputs.read(&mut p).unwrap();
@@ -283,6 +285,6 @@ mod tests {
             inputs.read(&mut p).unwrap();
         }
         assert!(p[0].is_nan() && p[1].is_nan(), "no new conversion for 4 reads");
-        assert_ne!(inputs.faults(1) & fault::SENSOR_STALE, 0);
+        assert!(inputs.faults(1).contains(Faults::SENSOR_STALE));
     }
 }

@@ -2,9 +2,11 @@
 //! valve command (the K1/K2 interlock), the bank of valve pairs, the pressure inputs, the backend
 //! that bundles them, and their errors. The Raspberry Pi drivers (`hw`) and the simulated plant
 //! (`sim`) implement it; the loop (`rt`) and the controllers (`control`) see only this. It imports
-//! nothing of the crate: every other layer may use it.
+//! nothing of the crate (only the shared crate's fault bits): every other layer may use it.
 
 mod valve_command;
+
+use softfinger_shared::Faults;
 
 pub use valve_command::ValveCommand;
 
@@ -27,9 +29,9 @@ pub trait ValveBank {
 pub trait PressureInputs {
     fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError>;
 
-    /// Why `finger`'s last reading was NaN, as `softfinger_shared::fault` bits (0: not known).
-    fn faults(&self, _finger: usize) -> u32 {
-        0
+    /// Why `finger`'s last reading was NaN (empty: not known).
+    fn faults(&self, _finger: usize) -> Faults {
+        Faults::empty()
     }
 }
 

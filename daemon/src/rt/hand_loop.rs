@@ -88,7 +88,7 @@ pub struct HandLoop<B: Backend> {
     decimation: u64,
     cycle: u64,
     dropped: u64,
-    write_errors: u64,
+    hardware_errors: u64,
     /// The cycle count for the supervisor, and its stall trips (each latches a fault).
     heartbeat: Arc<Heartbeat>,
     trips_seen: u64,
@@ -125,7 +125,7 @@ impl<B: Backend> HandLoop<B> {
             decimation: decimation.max(1),
             cycle: 0,
             dropped: 0,
-            write_errors: 0,
+            hardware_errors: 0,
             heartbeat: Arc::new(Heartbeat::default()),
             trips_seen: 0,
         };
@@ -152,9 +152,10 @@ impl<B: Backend> HandLoop<B> {
         self.dropped
     }
 
-    /// Cycles whose valve or sensor access failed (every finger vented and read as NaN then).
+    /// Cycles whose valve or sensor access failed: a failed read makes that cycle's readings NaN
+    /// (an ADC read error), a failed write latches every finger at its safe action.
     pub fn hardware_errors(&self) -> u64 {
-        self.write_errors
+        self.hardware_errors
     }
 
     /// One cycle at `now_ns`, `elapsed_s` after the previous one; `timing` describes the previous
@@ -171,8 +172,9 @@ impl<B: Backend> HandLoop<B> {
             }
         }
         self.backend.elapse(elapsed_s);
-        if self.backend.read(&mut self.measured).is_err() {
-            self.write_errors += 1;
+        let read = self.backend.read(&mut self.measured);
+        if read.is_err() {
+            self.hardware_errors += 1;
             self.measured.fill(f64::NAN);
         }
         let publish = self.cycle % self.decimation == 0;
@@ -186,14 +188,22 @@ impl<B: Backend> HandLoop<B> {
             finger: [FingerTelemetry::default(); MAX_FINGERS],
         });
         for (i, slot) in self.fingers.iter_mut().enumerate() {
-            let (command, report) = slot.cycle(now_ns, self.measured[i], self.backend.faults(i));
+            let sensor_faults = match read {
+                Ok(()) => self.backend.faults(i),
+                Err(_) => Faults::SENSOR_READ_ERROR,
+            };
+            let (command, report) = slot.cycle(now_ns, self.measured[i], sensor_faults);
             self.valves[i] = command;
             if let Some(sample) = sample.as_mut() {
                 sample.finger[i] = FingerTelemetry { theta_true_deg: rad_to_deg(self.backend.true_angle(i)), ..report };
             }
         }
         if self.backend.write(&self.valves).is_err() {
-            self.write_errors += 1;
+            // The error state: every finger keeps to its safe action until its faults are cleared.
+            self.hardware_errors += 1;
+            for slot in &mut self.fingers {
+                slot.latched |= Faults::VALVE_WRITE_FAILED;
+            }
         }
         if let Some(sample) = sample
             && self.telemetry.push(sample).is_err()
@@ -207,7 +217,7 @@ impl<B: Backend> HandLoop<B> {
     pub fn vent_all(&mut self) {
         self.valves.fill(ValveCommand::Vent);
         if self.backend.write(&self.valves).is_err() {
-            self.write_errors += 1;
+            self.hardware_errors += 1;
         }
     }
 }
@@ -215,7 +225,7 @@ impl<B: Backend> HandLoop<B> {
 impl FingerSlot {
     /// One finger's cycle, with the sensor's reasons for a NaN: the command to write and its
     /// telemetry.
-    fn cycle(&mut self, now_ns: u64, measured_pa: f64, sensor_faults: u32) -> (ValveCommand, FingerTelemetry) {
+    fn cycle(&mut self, now_ns: u64, measured_pa: f64, sensor_faults: Faults) -> (ValveCommand, FingerTelemetry) {
         let command = *self.commands.read();
         if command.clear_faults != self.cleared {
             self.cleared = command.clear_faults;
@@ -248,7 +258,7 @@ impl FingerSlot {
         let mut flags = self.latched;
         match out.safety {
             Override::InvalidMeasurement => {
-                let sensor = Faults::SENSOR_INVALID | Faults::from_bits_truncate(sensor_faults);
+                let sensor = Faults::SENSOR_INVALID | sensor_faults;
                 self.latched |= sensor;
                 flags |= sensor;
             }
@@ -301,14 +311,20 @@ mod tests {
 
     const PERIOD_NS: u64 = 200_000;
 
-    /// The simulated hand, with a switch that makes every reading NaN.
+    /// The simulated hand, with switches that make every reading NaN and make every valve write
+    /// fail (after leaving the valves at their shutdown value, vented, as the GPIO bank does).
     struct Rig {
         hand: SimHand,
         sensor_dead: bool,
+        valves_refuse: bool,
     }
 
     impl ValveBank for Rig {
         fn write(&mut self, commands: &[ValveCommand]) -> Result<(), HardwareError> {
+            if self.valves_refuse {
+                self.hand.write(&vec![ValveCommand::Vent; commands.len()])?;
+                return Err(HardwareError::Io(std::io::Error::other("the GPIO chip is gone")));
+            }
             self.hand.write(commands)
         }
     }
@@ -351,7 +367,7 @@ mod tests {
             })
             .collect();
         let plants = (0..fingers).map(|i| FingerPlant::new(config.plant_params(finger, 380.0), i as u64)).collect();
-        let rig = Rig { hand: SimHand::new(plants), sensor_dead: false };
+        let rig = Rig { hand: SimHand::new(plants), sensor_dead: false, valves_refuse: false };
         HandLoop::new(controllers, rig, 1, queue_len)
     }
 
@@ -480,6 +496,28 @@ mod tests {
         ports.commands[0].write(FingerCommand { clear_faults: 1, ..angle_command(40.0, 0) });
         let t = run(&mut hand, &ports, 4000, 3000);
         assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0));
+    }
+
+    #[test]
+    fn a_refused_valve_write_latches_every_finger_at_its_safe_action() {
+        let (mut hand, mut ports) = rig(2, 16);
+        ports.commands[0].write(angle_command(30.0, 0));
+        ports.commands[1].write(angle_command(20.0, 0));
+        run(&mut hand, &ports, 0, 3000);
+        hand.backend.valves_refuse = true;
+        run(&mut hand, &ports, 3000, 1);
+        hand.backend.valves_refuse = false;
+        let t = run(&mut hand, &ports, 3001, 2000);
+        for f in &t.finger[..2] {
+            assert_eq!((f.mode, f.k1, f.k2), (mode::FAULTED, 0, 1), "vented until cleared");
+            assert_ne!(f.faults & fault::VALVE_WRITE_FAILED, 0);
+        }
+        assert!(hand.backend.hand.finger(0).pressure_pa() < 2e3, "the finger vented");
+        assert_eq!(hand.hardware_errors(), 1);
+        ports.commands[0].write(FingerCommand { clear_faults: 1, ..angle_command(30.0, 0) });
+        let t = run(&mut hand, &ports, 5001, 3000);
+        assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0), "cleared, it tracks again");
+        assert!((hand.backend.hand.finger(0).angle().to_degrees() - 30.0).abs() < 0.3);
     }
 
     #[test]

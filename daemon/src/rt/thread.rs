@@ -71,7 +71,7 @@ pub fn make_real_time(settings: &RealTimeSettings) -> RealTimeReport {
         ThreadPriority::Crossplatform(settings.priority.clamp(1, 99).try_into().expect("1..=99 is a valid priority"));
     let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
     if let Err(e) = set_thread_priority_and_policy(thread_native_id(), priority, policy) {
-        report.fifo_refused = Some(format!("SCHED_FIFO priority {}: {e:?}", settings.priority));
+        report.fifo_refused = Some(format!("SCHED_FIFO priority {}: {e}", settings.priority));
     }
     if let Some(cpu) = settings.cpu {
         let mut set = nix::sched::CpuSet::new();

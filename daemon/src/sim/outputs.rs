@@ -8,13 +8,33 @@ use plotters::prelude::*;
 
 use crate::sim::runner::Row;
 
+/// Why an output file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("{path}: {source}")]
+    Csv {
+        path: String,
+        #[source]
+        source: csv::Error,
+    },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Plot { path: String, message: String },
+}
+
 /// Writes the rows as CSV with a header row.
-pub fn write_csv(path: &Path, rows: &[Row]) -> Result<(), String> {
-    let mut writer = csv::Writer::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn write_csv(path: &Path, rows: &[Row]) -> Result<(), OutputError> {
+    let csv = |source| OutputError::Csv { path: path.display().to_string(), source };
+    let mut writer = csv::Writer::from_path(path).map_err(csv)?;
     for row in rows {
-        writer.serialize(row).map_err(|e| format!("{}: {e}", path.display()))?;
+        writer.serialize(row).map_err(csv)?;
     }
-    writer.flush().map_err(|e| format!("{}: {e}", path.display()))
+    writer.flush().map_err(|source| OutputError::Io { path: path.display().to_string(), source })
 }
 
 /// Fonts tried for the plot's text, in order; `SOFTFINGER_FONT` names another.
@@ -43,9 +63,11 @@ fn register_font() -> bool {
 
 /// Draws angle, pressure and valve states against time. Without a font the plot has no text, and
 /// the returned warning says so.
-pub fn write_plot(path: &Path, rows: &[Row], title: &str) -> Result<Option<String>, String> {
+pub fn write_plot(path: &Path, rows: &[Row], title: &str) -> Result<Option<String>, OutputError> {
     let labelled = register_font();
-    draw(path, rows, title, labelled).map_err(|e| format!("{}: {e}", path.display()))?;
+    // plotters' errors are generic over the backend; their text is what is kept.
+    draw(path, rows, title, labelled)
+        .map_err(|e| OutputError::Plot { path: path.display().to_string(), message: e.to_string() })?;
     Ok((!labelled)
         .then(|| format!("no TrueType font found (tried {FONT_PATHS:?} and $SOFTFINGER_FONT): the plot has no labels")))
 }

@@ -64,9 +64,9 @@ fn mcp3208_conversions_through_spidev() {
     println!("a failing SPI transfer: {error}");
     some.sweep(&mut two).unwrap();
 
-    let error = Mcp320xSpi::open("/dev/spidev9.0", Mcp320x::Mcp3204, 1_000_000, 3.3, &[0]).err().unwrap();
+    let error = Mcp320xSpi::open("/dev/spidev9.0", Mcp320x::Mcp3204, 1_000_000, 3.3, &[0]).err().unwrap().to_string();
     assert!(error.contains("/dev/spidev9.0"), "{error}");
-    let error = Mcp320xSpi::open(SPI_DEVICE, Mcp320x::Mcp3204, 1_000_000, 3.3, &[4]).err().unwrap();
+    let error = Mcp320xSpi::open(SPI_DEVICE, Mcp320x::Mcp3204, 1_000_000, 3.3, &[4]).err().unwrap().to_string();
     assert!(error.contains("no channel 4"), "{error}");
 }
 
@@ -87,9 +87,9 @@ fn ads1x15_conversions_through_i2c_stub() {
     assert_eq!(stub.register(1), 0x62e3, "the multiplexer was left on AIN2");
     assert!((volts[1] - f64::from(0x235) * 0.002).abs() < 1e-12, "{volts:?}");
 
-    let error = Ads1x15I2c::open(I2C_BUS, 0x49, Ads1x15::Ads1015, &[0]).err().expect("nobody at 0x49");
+    let error = Ads1x15I2c::open(I2C_BUS, 0x49, Ads1x15::Ads1015, &[0]).err().expect("nobody at 0x49").to_string();
     assert!(error.contains("0x49") && error.contains(I2C_BUS), "{error}");
-    let error = Ads1x15I2c::open("/dev/i2c-7", 0x48, Ads1x15::Ads1015, &[0]).err().expect("no bus 7");
+    let error = Ads1x15I2c::open("/dev/i2c-7", 0x48, Ads1x15::Ads1015, &[0]).err().expect("no bus 7").to_string();
     assert!(error.contains("/dev/i2c-7"), "{error}");
 }
 
@@ -107,7 +107,7 @@ fn read_until(inputs: &mut SampledPressures, what: &str, mut done: impl FnMut(f6
     let mut p = [0.0];
     wait_for(what, || {
         inputs.read(&mut p).unwrap();
-        done(p[0], inputs.faults(0))
+        done(p[0], inputs.faults(0).bits())
     });
 }
 

@@ -81,7 +81,7 @@ fn the_interlock_holds_on_the_lines() {
     // A line can be one valve only.
     let mut shared = five_fingers();
     shared[1].k1 = LineId::Offset(1);
-    let error = GpioValveBank::open(&shared, ValveCommand::Vent, "kernel-test").err().expect("refused");
+    let error = GpioValveBank::open(&shared, ValveCommand::Vent, "kernel-test").err().expect("refused").to_string();
     assert!(
         error.contains("finger index K1") && error.contains("line 1") && error.contains("another valve"),
         "{error}"
@@ -106,17 +106,18 @@ fn lines_are_found_by_name_and_missing_or_busy_lines_are_named() {
 
     let mut missing = five_fingers();
     missing[2].k2 = LineId::Offset(40);
-    let error = GpioValveBank::open(&missing, ValveCommand::Vent, "kernel-test").err().expect("no line 40");
+    let error = GpioValveBank::open(&missing, ValveCommand::Vent, "kernel-test").err().expect("no line 40").to_string();
     assert!(error.contains("finger middle K2") && error.contains("/dev/gpiochip0 has no line 40"), "{error}");
 
     missing = five_fingers();
     missing[0].k1 = LineId::Name("no-such-line".into());
-    let error = GpioValveBank::open(&missing, ValveCommand::Vent, "kernel-test").err().expect("no such name");
+    let error =
+        GpioValveBank::open(&missing, ValveCommand::Vent, "kernel-test").err().expect("no such name").to_string();
     assert!(error.contains("no line named \"no-such-line\""), "{error}");
 
     missing = five_fingers();
     missing[4].chip = "/dev/gpiochip7".into();
-    let error = GpioValveBank::open(&missing, ValveCommand::Vent, "kernel-test").err().expect("no chip 7");
+    let error = GpioValveBank::open(&missing, ValveCommand::Vent, "kernel-test").err().expect("no chip 7").to_string();
     assert!(
         error.contains("finger little") && error.contains("/dev/gpiochip7") && error.contains("gpiochip0"),
         "{error}"
@@ -125,7 +126,8 @@ fn lines_are_found_by_name_and_missing_or_busy_lines_are_named() {
     // Line 3 held by another consumer.
     let mut chip = Chip::new(GPIO_CHIP).unwrap();
     let other = chip.get_line(3).unwrap().request(LineRequestFlags::OUTPUT, 0, "someone-else").unwrap();
-    let error = GpioValveBank::open(&five_fingers(), ValveCommand::Vent, "kernel-test").err().expect("busy");
+    let error =
+        GpioValveBank::open(&five_fingers(), ValveCommand::Vent, "kernel-test").err().expect("busy").to_string();
     assert!(error.contains("finger index K2") && error.contains("busy") && error.contains("someone-else"), "{error}");
     drop(other);
 }

@@ -72,7 +72,7 @@ pub fn run(
         points.push((settled * 1e-3, angle));
     }
     drop(held);
-    let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(ClientError::Input)?;
+    let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(|e| ClientError::Input(e.to_string()))?;
     println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &format!("{finger} on the rig")));
     println!("{}", calibrate::json(&fit, dead_zone_mpa));
     Ok(())

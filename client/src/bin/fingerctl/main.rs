@@ -297,12 +297,12 @@ pub(crate) fn telemetry_and_names(hand: &Hand) -> Result<(TelemetrySubscriber, V
 pub(crate) fn receive(
     telemetry: &TelemetrySubscriber,
 ) -> Result<Option<iceoryx2::sample::Sample<iceoryx2::prelude::ipc::Service, Telemetry, ()>>, ClientError> {
-    telemetry.receive().map_err(|e| ClientError::Ipc(format!("telemetry: {e:?}")))
+    telemetry.receive().map_err(softfinger_client::ipc("telemetry"))
 }
 
 fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), ClientError> {
     let (telemetry, names) = telemetry_and_names(hand)?;
-    let io = |e: csv::Error| ClientError::Io(format!("{}: {e}", out.display()));
+    let io = |e: csv::Error| ClientError::io(out)(Box::new(e));
     let mut writer = csv::Writer::from_path(out).map_err(io)?;
     let deadline = Instant::now() + Duration::from_secs_f64(duration_s);
     let mut t0 = None;
@@ -346,7 +346,7 @@ fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), Cli
         // Even an empty recording says what its columns are.
         writer.write_record(RECORD_HEADER.split(',')).map_err(io)?;
     }
-    writer.flush().map_err(|e| ClientError::Io(format!("{}: {e}", out.display())))?;
+    writer.flush().map_err(|e| ClientError::io(out)(Box::new(e)))?;
     eprintln!(
         "fingerctl: wrote {rows} rows ({} samples, {} lost) to {}",
         cycles.received,
