@@ -3,12 +3,11 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 pub use softfinger_shared::{
-    FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, service, setpoint_kind,
+    FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, event, refusal, service, setpoint_kind,
 };
 
 /// Why a client call failed.
@@ -27,6 +26,10 @@ pub enum ClientError {
     /// The daemon refused a setpoint, with its reason.
     #[error("refused by fingerd (code {code}): {reason}")]
     Refused { code: u8, reason: String },
+    /// The daemon restarted since this client connected: its commands are refused until it
+    /// connects again.
+    #[error("fingerd on {instance:?} restarted since this client connected: connect again")]
+    DaemonRestarted { instance: String },
     /// No answer in time.
     #[error("timed out waiting for {0}")]
     Timeout(String),
@@ -83,12 +86,117 @@ fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
 /// A connection to one hand.
 pub struct Hand {
     node: Node<ipc::Service>,
-    setpoints: Publisher<ipc::Service, Setpoint, ()>,
-    replies: Subscriber<ipc::Service, SetpointReply, ()>,
     status: Subscriber<ipc::Service, Status, ()>,
+    /// Made at the first command: a monitor that only reads takes no command slot.
+    commands: Option<CommandPorts>,
     client_id: u64,
     sequence: u64,
+    /// The daemon's run this connection was made to (`Status::epoch`).
+    epoch: u32,
     instance: String,
+}
+
+type PendingReply = iceoryx2::pending_response::PendingResponse<ipc::Service, Setpoint, (), SetpointReply, ()>;
+
+/// Most commands a client keeps waiting for their verdicts; a stream that sends faster than it
+/// reads forgets the verdicts of its oldest (the daemon still judges them).
+const MAX_OUTSTANDING: usize = 8;
+/// Most verdicts kept that nobody has asked for yet.
+const MAX_UNCLAIMED: usize = 64;
+
+/// The request-response client, the notifier that wakes the daemon, and the listener on which the
+/// daemon says it answered.
+struct CommandPorts {
+    client: iceoryx2::port::client::Client<ipc::Service, Setpoint, (), SetpointReply, ()>,
+    ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    replied: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// Commands sent and not yet answered, oldest first, with their sequence numbers.
+    pending: std::collections::VecDeque<(u64, PendingReply)>,
+    /// Verdicts received and not yet claimed.
+    answered: std::collections::VecDeque<SetpointReply>,
+}
+
+impl CommandPorts {
+    fn open(node: &Node<ipc::Service>, instance: &str) -> Result<Self, ClientError> {
+        let no_daemon = |what: &str| {
+            let detail = what.to_owned();
+            move |e: &dyn std::fmt::Display| ClientError::NoDaemon {
+                instance: instance.to_owned(),
+                detail: format!("{detail}: {e}"),
+            }
+        };
+        let client = node
+            .service_builder(&ServiceName::new(service::COMMAND).map_err(ipc("service name"))?)
+            .request_response::<Setpoint, SetpointReply>()
+            .open()
+            .map_err(|e| no_daemon(service::COMMAND)(&e))?
+            .client_builder()
+            .create()
+            .map_err(ipc("command client"))?;
+        let ready = node
+            .service_builder(&ServiceName::new(service::COMMAND_READY).map_err(ipc("service name"))?)
+            .event()
+            .open()
+            .map_err(|e| no_daemon(service::COMMAND_READY)(&e))?
+            .notifier_builder()
+            .create()
+            .map_err(ipc("command notifier"))?;
+        let replied = events_listener(node, instance)?;
+        Ok(Self {
+            client,
+            ready,
+            replied,
+            pending: std::collections::VecDeque::with_capacity(MAX_OUTSTANDING),
+            answered: std::collections::VecDeque::with_capacity(MAX_UNCLAIMED),
+        })
+    }
+
+    /// Moves every verdict that has arrived from `pending` to `answered`.
+    fn collect(&mut self) -> Result<(), ClientError> {
+        let mut k = 0;
+        while k < self.pending.len() {
+            match self.pending[k].1.receive().map_err(ipc("verdicts"))? {
+                Some(reply) => {
+                    if self.answered.len() == MAX_UNCLAIMED {
+                        self.answered.pop_front();
+                    }
+                    self.answered.push_back(*reply);
+                    self.pending.remove(k);
+                }
+                None => k += 1,
+            }
+        }
+        Ok(())
+    }
+
+    /// The verdict on `sequence`, if it has arrived.
+    fn take(&mut self, sequence: u64) -> Option<SetpointReply> {
+        let at = self.answered.iter().position(|r| r.sequence == sequence)?;
+        self.answered.remove(at)
+    }
+}
+
+/// The daemon's event service, as a listener.
+fn events_listener(
+    node: &Node<ipc::Service>,
+    instance: &str,
+) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, ClientError> {
+    node.service_builder(&ServiceName::new(service::EVENTS).map_err(ipc("service name"))?)
+        .event()
+        .open()
+        .map_err(|e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("events: {e}") })?
+        .listener_builder()
+        .create()
+        .map_err(ipc("event listener"))
+}
+
+/// A verdict as the caller's result.
+fn outcome(reply: &SetpointReply, instance: &str) -> Result<(), ClientError> {
+    match (reply.accepted, reply.reason_code) {
+        (1, _) => Ok(()),
+        (_, refusal::DAEMON_RESTARTED) => Err(ClientError::DaemonRestarted { instance: instance.to_owned() }),
+        (_, code) => Err(ClientError::Refused { code, reason: reply.reason_text().to_owned() }),
+    }
 }
 
 /// CLOCK_MONOTONIC, ns: what the daemon compares setpoint timestamps with.
@@ -98,7 +206,7 @@ pub fn monotonic_ns() -> u64 {
 }
 
 impl Hand {
-    /// Opens the services of the daemon serving `instance`.
+    /// Opens the services of the daemon serving `instance` and learns its epoch.
     pub fn connect(instance: &str) -> Result<Self, ClientError> {
         let config = softfinger_shared::iceoryx_config(instance).map_err(|e| ClientError::Input(e.to_string()))?;
         let node = NodeBuilder::new()
@@ -106,38 +214,33 @@ impl Hand {
             .config(&config)
             .create::<ipc::Service>()
             .map_err(ipc("node"))?;
-        let setpoints = open::<Setpoint>(&node, service::SETPOINT, instance)?
-            .publisher_builder()
-            .create()
-            .map_err(ipc("setpoint publisher"))?;
-        let replies = open::<SetpointReply>(&node, service::SETPOINT_REPLY, instance)?
-            .subscriber_builder()
-            .create()
-            .map_err(ipc("reply subscriber"))?;
         let status = open::<Status>(&node, service::STATUS, instance)?
             .subscriber_builder()
             .create()
             .map_err(ipc("status subscriber"))?;
         let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
-        let hand = Self { node, setpoints, replies, status, client_id, sequence: 0, instance: instance.to_owned() };
-        hand.wait_alive(Duration::from_millis(800))?;
-        tracing::debug!(instance, client_id = format_args!("{:#x}", hand.client_id), "connected");
+        let mut hand =
+            Self { node, status, commands: None, client_id, sequence: 0, epoch: 0, instance: instance.to_owned() };
+        hand.epoch = hand.wait_alive(Duration::from_millis(800))?;
+        tracing::debug!(instance, client_id = format_args!("{:#x}", hand.client_id), epoch = hand.epoch, "connected");
         Ok(hand)
     }
 
-    /// Waits for a status newer than the one the service kept: the services of a daemon that was
-    /// killed can outlive it, and only a live daemon publishes a new status (ten times a second).
-    fn wait_alive(&self, timeout: Duration) -> Result<(), ClientError> {
+    /// Waits for a status newer than the one the service kept (the services of a daemon that was
+    /// killed can outlive it, and only a live daemon publishes a new status, ten times a second);
+    /// returns its epoch.
+    fn wait_alive(&self, timeout: Duration) -> Result<u32, ClientError> {
         let deadline = Instant::now() + timeout;
         let mut first_cycles = None;
         while Instant::now() < deadline {
             while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
                 match first_cycles {
                     None => first_cycles = Some(sample.cycles),
-                    Some(first) if sample.cycles > first => return Ok(()),
+                    Some(first) if sample.cycles > first => return Ok(sample.epoch),
                     Some(_) => {}
                 }
             }
+            // The status comes every 100 ms and raises no event: connecting polls it.
             std::thread::sleep(Duration::from_millis(5));
         }
         if softfinger_shared::live_daemons(self.node.config()) > 0 {
@@ -157,6 +260,12 @@ impl Hand {
         &self.instance
     }
 
+    /// The daemon's run this connection was made to; a daemon with another epoch refuses its
+    /// commands (`ClientError::DaemonRestarted`).
+    pub fn epoch(&self) -> u32 {
+        self.epoch
+    }
+
     /// Opens a telemetry stream.
     pub fn telemetry(&self) -> Result<Subscriber<ipc::Service, Telemetry, ()>, ClientError> {
         open::<Telemetry>(&self.node, service::TELEMETRY, &self.instance)?
@@ -166,20 +275,10 @@ impl Hand {
             .map_err(ipc("telemetry subscriber"))
     }
 
-    /// Opens the daemon's event service: wait for faults, status changes and shutdown instead of
-    /// polling.
+    /// Opens the daemon's event service: wait for faults, status changes, restarts and shutdown
+    /// instead of polling.
     pub fn events(&self) -> Result<Events, ClientError> {
-        let name = ServiceName::new(service::EVENTS).map_err(ipc("service name"))?;
-        let listener = self
-            .node
-            .service_builder(&name)
-            .event()
-            .open()
-            .map_err(|e| ClientError::NoDaemon { instance: self.instance.clone(), detail: format!("events: {e}") })?
-            .listener_builder()
-            .create()
-            .map_err(ipc("event listener"))?;
-        Ok(Events { listener })
+        Ok(Events { listener: events_listener(&self.node, &self.instance)? })
     }
 
     /// The latest status, waiting up to `timeout` for one.
@@ -200,7 +299,19 @@ impl Hand {
         }
     }
 
-    /// Sends a setpoint without waiting for the verdict; returns its sequence number. `value` is
+    /// True if the latest status comes from another run of the daemon than this connection's.
+    pub fn daemon_restarted(&self) -> Result<bool, ClientError> {
+        Ok(self.status(Duration::from_millis(300))?.epoch != self.epoch)
+    }
+
+    fn command_ports(&mut self) -> Result<&mut CommandPorts, ClientError> {
+        if self.commands.is_none() {
+            self.commands = Some(CommandPorts::open(&self.node, &self.instance)?);
+        }
+        Ok(self.commands.as_mut().expect("opened above"))
+    }
+
+    /// Sends a command without waiting for the verdict; returns its sequence number. `value` is
     /// the angle (deg) of an `ANGLE` setpoint, the pressure (kPa) of a `PRESSURE` one, and unused
     /// otherwise.
     pub fn send(
@@ -224,32 +335,41 @@ impl Hand {
             timestamp_ns: monotonic_ns(),
             angle_deg: if kind == setpoint_kind::ANGLE { value } else { 0.0 },
             pressure_kpa: if kind == setpoint_kind::PRESSURE { value } else { 0.0 },
+            epoch: self.epoch,
+            _reserved: 0,
         };
-        self.setpoints.send_copy(setpoint).map_err(ipc("sending a setpoint"))?;
-        Ok(self.sequence)
+        let sequence = self.sequence;
+        let ports = self.command_ports()?;
+        ports.collect()?;
+        if ports.pending.len() == MAX_OUTSTANDING {
+            ports.pending.pop_front();
+        }
+        let pending = ports.client.send_copy(setpoint).map_err(ipc("sending a command"))?;
+        ports.pending.push_back((sequence, pending));
+        ports.ready.notify().map_err(ipc("waking the daemon"))?;
+        Ok(sequence)
     }
 
-    /// Waits up to `timeout` for the verdict on setpoint `sequence`.
-    pub fn verdict(&self, sequence: u64, timeout: Duration) -> Result<(), ClientError> {
+    /// Waits up to `timeout` for the verdict on command `sequence`, on the daemon's notification
+    /// that it answered.
+    pub fn verdict(&mut self, sequence: u64, timeout: Duration) -> Result<(), ClientError> {
         let deadline = Instant::now() + timeout;
+        let instance = self.instance.clone();
+        let ports = self.command_ports()?;
         loop {
-            while let Some(reply) = self.replies.receive().map_err(ipc("replies"))? {
-                if reply.client_id == self.client_id && reply.sequence == sequence {
-                    return if reply.accepted == 1 {
-                        Ok(())
-                    } else {
-                        Err(ClientError::Refused { code: reply.reason_code, reason: reply.reason_text().to_owned() })
-                    };
-                }
+            ports.collect()?;
+            if let Some(reply) = ports.take(sequence) {
+                return outcome(&reply, &instance);
             }
-            if Instant::now() >= deadline {
-                return Err(ClientError::Timeout(format!("fingerd's verdict on setpoint {sequence}")));
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(ClientError::Timeout(format!("fingerd's verdict on command {sequence}")));
             }
-            std::thread::sleep(Duration::from_millis(1));
+            ports.replied.timed_wait(|_| {}, left).map_err(ipc("waiting for a verdict"))?;
         }
     }
 
-    /// Sends a setpoint (`value` as for `send`) and waits for its verdict.
+    /// Sends a command (`value` as for `send`) and waits for its verdict.
     pub fn command(
         &mut self,
         finger: &str,
@@ -263,16 +383,19 @@ impl Hand {
         tracing::debug!(finger, kind, value, priority, lease_ms, sequence, ?verdict, "command");
         verdict
     }
-}
 
-impl Hand {
-    /// Drains the replies for this client and returns the first refusal among them, if any.
-    pub fn refusals(&self) -> Result<Option<ClientError>, ClientError> {
+    /// Collects the verdicts that have arrived and returns the first refusal among them, if any
+    /// (a restarted daemon first).
+    pub fn refusals(&mut self) -> Result<Option<ClientError>, ClientError> {
+        let instance = self.instance.clone();
+        let Some(ports) = self.commands.as_mut() else { return Ok(None) };
+        ports.collect()?;
         let mut refused = None;
-        while let Some(reply) = self.replies.receive().map_err(ipc("replies"))? {
-            if reply.client_id == self.client_id && reply.accepted == 0 && refused.is_none() {
-                refused =
-                    Some(ClientError::Refused { code: reply.reason_code, reason: reply.reason_text().to_owned() });
+        for reply in ports.answered.drain(..) {
+            if let Err(e) = outcome(&reply, &instance)
+                && (refused.is_none() || matches!(e, ClientError::DaemonRestarted { .. }))
+            {
+                refused = Some(e);
             }
         }
         Ok(refused)

@@ -1,6 +1,7 @@
 //! The command-line contracts of `fingerctl` against a daemon run in this test process (on the
 //! simulated hand, under an instance of its own): status JSON, set, refusals, record CSV, vent, and
-//! the messages and exit codes without a daemon or with bad arguments.
+//! the messages and exit codes without a daemon or with bad arguments; and, against a daemon run as
+//! a process of its own, that a streaming command stops when its daemon is killed and restarted.
 
 use std::process::{Command, Output};
 use std::time::Duration;
@@ -112,6 +113,80 @@ fn fingerctl_speaks_to_a_running_daemon() {
     std::fs::remove_dir_all(&dir).unwrap();
     nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM).unwrap();
     daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");
+}
+
+const DAEMON_INSTANCE: &str = "SOFTFINGER_TEST_DAEMON_INSTANCE";
+
+/// Not a test of its own (hence ignored): `a_streaming_command_stops_when_its_daemon_restarts` runs
+/// this binary again with `DAEMON_INSTANCE` set, and this serves the simulated hand on it until it
+/// is killed.
+#[test]
+#[ignore = "the daemon process of a_streaming_command_stops_when_its_daemon_restarts"]
+fn daemon_process() {
+    let instance = std::env::var(DAEMON_INSTANCE).expect("run by a_streaming_command_stops_when_its_daemon_restarts");
+    let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+    softfinger::daemon::run::run(&config, &instance).unwrap();
+}
+
+fn start_daemon(instance: &str) -> std::process::Child {
+    let child = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "daemon_process", "--ignored", "--nocapture"])
+        .env(DAEMON_INSTANCE, instance)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    for _ in 0..400 {
+        if fingerctl(instance, &["status"]).status.success() {
+            return child;
+        }
+        std::thread::sleep(Duration::from_millis(25));
+    }
+    let mut child = child;
+    let _ = child.kill();
+    let _ = child.wait();
+    panic!("no daemon on {instance}");
+}
+
+fn status_json(instance: &str) -> serde_json::Value {
+    let status = fingerctl(instance, &["status", "--json"]);
+    assert!(status.status.success(), "{}", text(&status.stderr));
+    serde_json::from_slice(&status.stdout).unwrap()
+}
+
+#[test]
+fn a_streaming_command_stops_when_its_daemon_restarts() {
+    let instance = format!("rst{}", std::process::id());
+    let mut first = start_daemon(&instance);
+    let first_epoch = status_json(&instance)["epoch"].as_u64().unwrap();
+    let sine = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
+        .args(["--instance", &instance, "sine", "index", "--bias-deg", "30", "--amp-deg", "5"])
+        .args(["--freq-hz", "0.5", "--duration-s", "60"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let owned = |json: &serde_json::Value| json["fingers"][1]["owner_client_id"].as_u64().is_some_and(|o| o != 0);
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !owned(&status_json(&instance)) {
+        assert!(std::time::Instant::now() < deadline, "the sine never took index");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let mut second = start_daemon(&instance);
+    let stopped = sine.wait_with_output().unwrap();
+    let said = text(&stopped.stderr);
+    assert_eq!(stopped.status.code(), Some(4), "{said}");
+    assert!(said.contains("restarted"), "{said}");
+    let json = status_json(&instance);
+    assert_ne!(json["epoch"].as_u64().unwrap(), first_epoch, "a fresh epoch");
+    let index = &json["fingers"][1];
+    assert!(!owned(&json), "nobody commanded the new daemon's index: {index}");
+    assert_eq!(index["mode"], "vented", "{index}");
+    assert_eq!(index["setpoints_accepted"], 0, "{index}");
+    second.kill().unwrap();
+    second.wait().unwrap();
 }
 
 fn tempfile_dir() -> std::path::PathBuf {

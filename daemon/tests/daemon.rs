@@ -276,26 +276,20 @@ fn a_sigkilled_daemon_restarts_on_its_instance() {
 #[test]
 fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
     use iceoryx2::prelude::*;
-    use softfinger_shared::{FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, service};
+    use softfinger_shared::{FingerName, LegacySetpoint, PROTOCOL_VERSION, Setpoint, SetpointReply, service};
 
     let daemon = Daemon::start("raw");
     let hand = daemon.connect();
     let config = softfinger_shared::iceoryx_config(&daemon.instance).unwrap();
     let node = NodeBuilder::new().config(&config).create::<ipc::Service>().unwrap();
-    let publisher = node
-        .service_builder(&ServiceName::new(service::SETPOINT).unwrap())
-        .publish_subscribe::<Setpoint>()
+    // A raw request-response client that never notifies `command_ready`: the daemon still answers
+    // it, on its interval.
+    let client = node
+        .service_builder(&ServiceName::new(service::COMMAND).unwrap())
+        .request_response::<Setpoint, SetpointReply>()
         .open()
         .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let replies = node
-        .service_builder(&ServiceName::new(service::SETPOINT_REPLY).unwrap())
-        .publish_subscribe::<SetpointReply>()
-        .open()
-        .unwrap()
-        .subscriber_builder()
+        .client_builder()
         .create()
         .unwrap();
     let now = softfinger_client::monotonic_ns();
@@ -310,32 +304,76 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
         timestamp_ns: now,
         angle_deg: 20.0,
         pressure_kpa: 0.0,
+        epoch: hand.epoch(),
+        _reserved: 0,
     };
     let cases = [
         (base, refusal::NONE),
         (Setpoint { angle_deg: 25.0, ..base }, refusal::STALE_SEQUENCE),
-        (Setpoint { sequence: 2, version: 99, ..base }, refusal::WRONG_VERSION),
+        (Setpoint { sequence: 2, version: 1, ..base }, refusal::WRONG_VERSION),
         (Setpoint { sequence: 3, timestamp_ns: now - 5_000_000_000, ..base }, refusal::STALE_TIMESTAMP),
         (Setpoint { sequence: 4, kind: 77, ..base }, refusal::UNKNOWN_KIND),
+        (Setpoint { sequence: 5, epoch: hand.epoch().wrapping_add(1), ..base }, refusal::DAEMON_RESTARTED),
     ];
     for (setpoint, expected) in cases {
-        publisher.send_copy(setpoint).unwrap();
+        let pending = client.send_copy(setpoint).unwrap();
         let deadline = Instant::now() + Duration::from_secs(10);
         let reply = loop {
             assert!(Instant::now() < deadline, "no reply to {setpoint:?}");
-            if let Some(reply) = replies.receive().unwrap()
-                && reply.client_id == setpoint.client_id
-                && reply.sequence == setpoint.sequence
-            {
+            if let Some(reply) = pending.receive().unwrap() {
                 break *reply;
             }
             std::thread::sleep(Duration::from_millis(1));
         };
+        assert_eq!((reply.client_id, reply.sequence), (setpoint.client_id, setpoint.sequence));
         assert_eq!(reply.reason_code, expected, "{setpoint:?}: {}", reply.reason_text());
+        assert_eq!(reply.epoch, hand.epoch(), "every reply names the daemon's epoch");
     }
     let status = hand.status(Duration::from_secs(2)).unwrap();
     assert_eq!(status.finger[3].setpoints_accepted, 1);
-    assert!(status.finger[3].setpoints_refused >= 4);
+    assert!(status.finger[3].setpoints_refused >= 5);
+
+    // A protocol-1 client, publishing setpoints: each one is refused, with where to go instead.
+    let legacy = node
+        .service_builder(&ServiceName::new(service::SETPOINT).unwrap())
+        .publish_subscribe::<LegacySetpoint>()
+        .open()
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let legacy_replies = node
+        .service_builder(&ServiceName::new(service::SETPOINT_REPLY).unwrap())
+        .publish_subscribe::<SetpointReply>()
+        .open()
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let old = LegacySetpoint {
+        version: 1,
+        kind: setpoint_kind::ANGLE,
+        priority: 1,
+        lease_ms: 0,
+        finger: FingerName::new("ring").unwrap(),
+        client_id: 0xbeef,
+        sequence: 7,
+        timestamp_ns: now,
+        angle_deg: 20.0,
+        pressure_kpa: 0.0,
+    };
+    legacy.send_copy(old).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let reply = loop {
+        assert!(Instant::now() < deadline, "no reply to a protocol-1 setpoint");
+        if let Some(reply) = legacy_replies.receive().unwrap() {
+            break *reply;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert_eq!((reply.client_id, reply.sequence, reply.accepted), (0xbeef, 7, 0));
+    assert_eq!(reply.reason_code, refusal::WRONG_VERSION);
+    assert!(reply.reason_text().contains("`command`"), "{}", reply.reason_text());
 }
 
 #[test]

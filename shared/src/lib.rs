@@ -4,8 +4,9 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Version of the payloads below; a receiver drops a payload of another version. Version 2 added
-/// pressure setpoints (`Setpoint::pressure_kpa`) and the simulated plant's true angle in telemetry.
+/// Version of the payloads below; a receiver drops a payload of another version, and the daemon
+/// refuses a command of another version (`refusal::WRONG_VERSION`). Protocol 2: commands are
+/// requests on the request-response service `command`, stamped with the daemon's epoch.
 pub const PROTOCOL_VERSION: u16 = 2;
 /// Most fingers one hand (one daemon) drives.
 pub const MAX_FINGERS: usize = 8;
@@ -67,10 +68,11 @@ pub mod setpoint_kind {
     pub const PRESSURE: u8 = 4;
 }
 
-/// A client's command for one finger (service `setpoint`, many publishers).
+/// A client's command for one finger: the request of the service `command` (many clients, one
+/// server: the daemon), answered by one `SetpointReply`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("softfinger::Setpoint")]
+#[type_name("softfinger::Command")]
 pub struct Setpoint {
     pub version: u16,
     /// One of `setpoint_kind`.
@@ -89,6 +91,29 @@ pub struct Setpoint {
     pub angle_deg: f64,
     /// For kind `PRESSURE`: the chamber pressure to hold, kPa gauge.
     pub pressure_kpa: f64,
+    /// The epoch of the daemon the command was made for (`Status::epoch`); a command for another
+    /// epoch is refused (`refusal::DAEMON_RESTARTED`).
+    pub epoch: u32,
+    pub _reserved: u32,
+}
+
+/// A protocol-1 setpoint, published on the retired service `setpoint`: the daemon answers each
+/// one on `setpoint_reply` with `refusal::WRONG_VERSION`, so that an old client is told why
+/// instead of being ignored. Only its first 48 bytes are read.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::Setpoint")]
+pub struct LegacySetpoint {
+    pub version: u16,
+    pub kind: u8,
+    pub priority: u8,
+    pub lease_ms: u32,
+    pub finger: FingerName,
+    pub client_id: u64,
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    pub angle_deg: f64,
+    pub pressure_kpa: f64,
 }
 
 /// Why a setpoint was refused.
@@ -102,11 +127,15 @@ pub mod refusal {
     pub const LOWER_PRIORITY: u8 = 6;
     pub const WRONG_VERSION: u8 = 7;
     pub const UNKNOWN_KIND: u8 = 8;
+    /// Reserved: this daemon accepts setpoints for a faulted finger (it stays at its safe action,
+    /// mode faulted, until a clear-fault) and never sends this code.
     pub const FAULTED: u8 = 9;
+    /// The command was made for another epoch: the daemon restarted since the client connected.
+    pub const DAEMON_RESTARTED: u8 = 10;
 }
 
-/// The daemon's verdict on one setpoint (service `setpoint_reply`; a client reads the replies
-/// that carry its `client_id`).
+/// The daemon's verdict on one command: the response of the service `command`, which reaches only
+/// the client that sent the request.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("softfinger::SetpointReply")]
@@ -116,7 +145,8 @@ pub struct SetpointReply {
     pub accepted: u8,
     /// One of `refusal`.
     pub reason_code: u8,
-    pub _reserved: u32,
+    /// The daemon's epoch (`Status::epoch`): after a `DAEMON_RESTARTED` refusal, the new one.
+    pub epoch: u32,
     pub client_id: u64,
     pub sequence: u64,
     pub finger: FingerName,
@@ -310,7 +340,8 @@ pub struct Status {
     pub finger_count: u8,
     /// 1 if the loop runs under SCHED_FIFO with memory locked.
     pub real_time: u8,
-    pub _reserved: u32,
+    /// This run of the daemon: drawn at random (never 0) at every start. Commands carry it.
+    pub epoch: u32,
     pub rate_hz: f64,
     pub cycles: u64,
     pub overruns: u64,
@@ -329,11 +360,22 @@ pub mod event {
     pub const STATUS: usize = 2;
     /// The daemon is shutting down.
     pub const SHUTDOWN: usize = 3;
+    /// A daemon started on the instance (with a new epoch): a client of the previous one must
+    /// connect again.
+    pub const STARTED: usize = 4;
+    /// The daemon answered commands: a client waiting for a verdict looks at its pending ones.
+    pub const REPLIED: usize = 5;
 }
 
 /// Service names (each instance has its own iceoryx2 prefix, see `iceoryx_config`).
 pub mod service {
+    /// Request-response: `Setpoint` → `SetpointReply`.
+    pub const COMMAND: &str = "command";
+    /// Event: a client notifies it after sending a command, to wake the daemon.
+    pub const COMMAND_READY: &str = "command_ready";
+    /// Protocol 1's setpoint service (pub-sub `LegacySetpoint`), kept to refuse old clients.
     pub const SETPOINT: &str = "setpoint";
+    /// Protocol 1's verdicts (pub-sub `SetpointReply`), kept to refuse old clients.
     pub const SETPOINT_REPLY: &str = "setpoint_reply";
     pub const TELEMETRY: &str = "telemetry";
     pub const STATUS: &str = "status";
@@ -429,7 +471,8 @@ mod tests {
     #[test]
     fn layouts_are_what_docs_ipc_md_says() {
         assert_eq!(std::mem::size_of::<FingerName>(), 16);
-        assert_eq!(std::mem::size_of::<Setpoint>(), 64);
+        assert_eq!(std::mem::size_of::<Setpoint>(), 72);
+        assert_eq!(std::mem::size_of::<LegacySetpoint>(), 64);
         assert_eq!(std::mem::size_of::<SetpointReply>(), 8 + 8 + 8 + 16 + REASON_LEN);
         assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8 + 8);
         assert_eq!(std::mem::size_of::<LoopTiming>(), 32);

@@ -7,8 +7,9 @@
 //! finger's current owner is refused while that owner's lease runs (or forever, without a lease);
 //! equal or higher priority takes the finger over. A lease that runs out, or a release by the owner,
 //! frees the finger to its safe action (vent by default). A pressure setpoint is judged like an
-//! angle, against the finger's pressure limit. Vent and clear-fault pass the version, finger,
-//! sequence and timestamp checks, and no others.
+//! angle, against the finger's pressure limit. A command made for another epoch of the daemon (a
+//! client of a daemon that restarted) is refused whatever its kind. Vent and clear-fault pass the
+//! version, epoch, finger, sequence and timestamp checks, and no others.
 
 use std::collections::HashMap;
 
@@ -86,6 +87,7 @@ impl FingerState {
 pub struct Arbiter {
     fingers: Vec<FingerState>,
     last_sequence: HashMap<u64, u64>,
+    epoch: u32,
 }
 
 /// A finger's counters and owner, for the status.
@@ -97,7 +99,8 @@ pub struct FingerReport {
 }
 
 impl Arbiter {
-    pub fn new(fingers: Vec<FingerLimits>) -> Self {
+    /// The arbitration of `fingers` for the daemon's run `epoch`.
+    pub fn new(fingers: Vec<FingerLimits>, epoch: u32) -> Self {
         let fingers = fingers
             .into_iter()
             .map(|limits| FingerState {
@@ -110,7 +113,12 @@ impl Arbiter {
                 refused: 0,
             })
             .collect();
-        Self { fingers, last_sequence: HashMap::new() }
+        Self { fingers, last_sequence: HashMap::new(), epoch }
+    }
+
+    /// The daemon's run this arbiter judges for.
+    pub fn epoch(&self) -> u32 {
+        self.epoch
     }
 
     /// Judges a setpoint received at `now_ns`; on acceptance also returns the finger's index and
@@ -168,6 +176,15 @@ impl Arbiter {
             return refuse(
                 refusal::WRONG_VERSION,
                 format!("protocol version {} (the daemon speaks {PROTOCOL_VERSION})", s.version),
+            );
+        }
+        if s.epoch != self.epoch {
+            return refuse(
+                refusal::DAEMON_RESTARTED,
+                format!(
+                    "daemon restarted: made for epoch {:#x}, this run is {:#x}; connect again",
+                    s.epoch, self.epoch
+                ),
             );
         }
         let Some(index) = index else {
@@ -258,6 +275,7 @@ mod tests {
     use softfinger_shared::FingerName;
 
     const NOW: u64 = 10_000_000_000;
+    const EPOCH: u32 = 0x5eed_0001;
 
     fn arbiter() -> Arbiter {
         let limits = |name: &str| FingerLimits {
@@ -266,7 +284,7 @@ mod tests {
             max_angle_deg: 90.0,
             max_pressure_kpa: 300.0,
         };
-        Arbiter::new(vec![limits("index"), limits("thumb")])
+        Arbiter::new(vec![limits("index"), limits("thumb")], EPOCH)
     }
 
     fn setpoint(client_id: u64, sequence: u64, angle_deg: f64) -> Setpoint {
@@ -281,6 +299,8 @@ mod tests {
             timestamp_ns: NOW,
             angle_deg,
             pressure_kpa: 0.0,
+            epoch: EPOCH,
+            _reserved: 0,
         }
     }
 
@@ -312,6 +332,8 @@ mod tests {
             (setpoint(1, 4, -1.0), refusal::OUT_OF_LIMITS),
             (setpoint(1, 5, 90.5), refusal::OUT_OF_LIMITS),
             (Setpoint { version: 9, ..setpoint(1, 6, 10.0) }, refusal::WRONG_VERSION),
+            (Setpoint { epoch: EPOCH + 1, ..setpoint(1, 6, 10.0) }, refusal::DAEMON_RESTARTED),
+            (Setpoint { kind: setpoint_kind::VENT, epoch: 0, ..setpoint(1, 6, 10.0) }, refusal::DAEMON_RESTARTED),
             (Setpoint { kind: 42, ..setpoint(1, 7, 10.0) }, refusal::UNKNOWN_KIND),
             (Setpoint { timestamp_ns: NOW - 2 * MAX_AGE_NS, ..setpoint(1, 8, 10.0) }, refusal::STALE_TIMESTAMP),
         ];
@@ -323,7 +345,7 @@ mod tests {
         assert_eq!(a.submit(&setpoint(1, 10, 10.0), NOW).0, Verdict::Accepted);
         assert_eq!(code(&a.submit(&setpoint(1, 10, 20.0), NOW).0), refusal::STALE_SEQUENCE, "a replay");
         assert_eq!(code(&a.submit(&setpoint(1, 9, 20.0), NOW).0), refusal::STALE_SEQUENCE, "an older one");
-        assert_eq!(a.report(0).refused, 9);
+        assert_eq!(a.report(0).refused, 11);
     }
 
     #[test]

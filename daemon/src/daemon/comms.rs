@@ -1,18 +1,23 @@
-//! The comms thread: it owns every iceoryx2 port. It takes setpoints in, judges them with the
-//! arbiter and hands the loop its commands; it publishes every verdict, the loop's telemetry, the
-//! status (ten times a second, the latest kept for late subscribers) and fault events. The daemon
-//! creates every service with explicit QoS; clients open them.
+//! The comms thread: it owns every iceoryx2 port. An iceoryx2 WaitSet wakes it when a client
+//! notifies `command_ready` after sending a command, and on a 1 ms interval. On a wake it answers
+//! every pending command (request-response: each verdict reaches only its client) and hands the
+//! loop the accepted ones; on the interval it also forwards the loop's telemetry, ends lapsed
+//! leases, reports faults, refuses protocol-1 setpoints, publishes the status (ten times a second,
+//! the latest kept for late subscribers) and removes what dead clients left. Nothing on the command
+//! path sleeps. The daemon creates every service with explicit QoS; clients open them.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use softfinger_shared::{
-    FingerStatus, MAX_FINGERS, PROTOCOL_VERSION, REASON_LEN, Setpoint, SetpointReply, Status, Telemetry, event, fault,
-    iceoryx_config, refusal, service, text_field,
+    FingerStatus, LegacySetpoint, MAX_FINGERS, PROTOCOL_VERSION, REASON_LEN, Setpoint, SetpointReply, Status,
+    Telemetry, event, fault, iceoryx_config, refusal, service, text_field,
 };
 
 use crate::daemon::arbiter::{Arbiter, Verdict};
@@ -22,23 +27,40 @@ use crate::rt::hand_loop::LoopPorts;
 use crate::rt::stall_watch::Heartbeat;
 use crate::rt::thread::StatsOutput;
 
-/// Most clients that may publish setpoints at once.
+/// Most clients that may send commands at once (each a request-response client port).
 pub const MAX_CLIENTS: usize = 32;
 /// Most telemetry and status subscribers.
 pub const MAX_SUBSCRIBERS: usize = 16;
+/// Most processes (iceoryx2 nodes) that may open one service at once.
+pub const MAX_NODES: usize = 64;
+/// Most commands of one client the daemon buffers before it answers them; a client that sends more
+/// without the daemon answering loses its oldest (safe overflow).
+pub const MAX_PENDING_COMMANDS: usize = 16;
+/// The comms thread's interval: telemetry reaches subscribers within it, and leases, faults and
+/// protocol-1 setpoints are looked at on it.
+pub const TICK: Duration = Duration::from_millis(1);
+/// How often the status is published, in ticks (100 ms).
+const STATUS_TICKS: u64 = 100;
+/// How often the loop's statistics are logged, in ticks (10 s).
+const STATS_LOG_TICKS: u64 = 10_000;
+/// How often what dead clients left behind is removed, in ticks (5 s).
+const CLEANUP_TICKS: u64 = 5_000;
+
+/// What a protocol-1 client is told about each of its setpoints.
+const RETIRED: &str = "protocol 1 (pub-sub `setpoint`) is retired: send requests on `command` (protocol 2)";
 
 /// The daemon's iceoryx2 node and ports.
 pub struct Ports {
+    instance: String,
     node: Node<ipc::Service>,
-    setpoints: Subscriber<ipc::Service, Setpoint, ()>,
-    replies: Publisher<ipc::Service, SetpointReply, ()>,
+    commands: Server<ipc::Service, Setpoint, (), SetpointReply, ()>,
+    command_ready: Listener<ipc::Service>,
+    legacy_setpoints: Subscriber<ipc::Service, LegacySetpoint, ()>,
+    legacy_replies: Publisher<ipc::Service, SetpointReply, ()>,
     telemetry: Publisher<ipc::Service, Telemetry, ()>,
     status: Publisher<ipc::Service, Status, ()>,
     events: Notifier<ipc::Service>,
 }
-
-/// How often the comms thread removes what dead clients left behind.
-const STALE_CLEANUP_NS: u64 = 5_000_000_000;
 
 /// Removes what dead processes (a SIGKILLed daemon or client) of this instance left behind.
 fn remove_stale_resources(config: &iceoryx2::config::Config) {
@@ -59,82 +81,113 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
     if softfinger_shared::live_daemons(&config) > 0 {
         return Err(CommsError::AlreadyRunning { instance: instance.to_owned() });
     }
-    let node_name = NodeName::new(service::DAEMON_NODE).map_err(|e| failure("node name", instance, e))?;
+    let node_name = NodeName::new(service::DAEMON_NODE).map_err(fail("node name", instance))?;
     let node = NodeBuilder::new()
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .config(&config)
         .create::<ipc::Service>()
-        .map_err(|e| failure("node", instance, e))?;
-    let name = |s: &'static str| ServiceName::new(s).map_err(|e| failure(s, instance, e));
-    let setpoint_service = node
+        .map_err(fail("node", instance))?;
+    let name = |s: &'static str| ServiceName::new(s).map_err(fail(s, instance));
+    let command_service = node
+        .service_builder(&name(service::COMMAND)?)
+        .request_response::<Setpoint, SetpointReply>()
+        .max_clients(MAX_CLIENTS)
+        .max_servers(1)
+        .max_nodes(MAX_NODES)
+        .max_active_requests_per_client(MAX_PENDING_COMMANDS)
+        .max_response_buffer_size(2)
+        .max_loaned_requests(2)
+        .enable_safe_overflow_for_requests(true)
+        .enable_safe_overflow_for_responses(true)
+        .enable_fire_and_forget_requests(true)
+        .open_or_create()
+        .map_err(fail(service::COMMAND, instance))?;
+    let ready_service = node
+        .service_builder(&name(service::COMMAND_READY)?)
+        .event()
+        .max_notifiers(MAX_CLIENTS)
+        .max_listeners(1)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(fail(service::COMMAND_READY, instance))?;
+    let legacy_service = node
         .service_builder(&name(service::SETPOINT)?)
-        .publish_subscribe::<Setpoint>()
+        .publish_subscribe::<LegacySetpoint>()
         .max_publishers(MAX_CLIENTS)
         .max_subscribers(1)
-        .subscriber_max_buffer_size(256)
-        .history_size(0)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| failure(service::SETPOINT, instance, e))?;
-    let reply_service = node
-        .service_builder(&name(service::SETPOINT_REPLY)?)
-        .publish_subscribe::<SetpointReply>()
-        .max_publishers(1)
-        .max_subscribers(MAX_CLIENTS)
+        .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(64)
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| failure(service::SETPOINT_REPLY, instance, e))?;
+        .map_err(fail(service::SETPOINT, instance))?;
+    let legacy_reply_service = node
+        .service_builder(&name(service::SETPOINT_REPLY)?)
+        .publish_subscribe::<SetpointReply>()
+        .max_publishers(1)
+        .max_subscribers(MAX_CLIENTS)
+        .max_nodes(MAX_NODES)
+        .subscriber_max_buffer_size(64)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(fail(service::SETPOINT_REPLY, instance))?;
     let telemetry_service = node
         .service_builder(&name(service::TELEMETRY)?)
         .publish_subscribe::<Telemetry>()
         .max_publishers(1)
         .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(1024)
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| failure(service::TELEMETRY, instance, e))?;
+        .map_err(fail(service::TELEMETRY, instance))?;
     let status_service = node
         .service_builder(&name(service::STATUS)?)
         .publish_subscribe::<Status>()
         .max_publishers(1)
         .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(4)
         .history_size(1)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|e| failure(service::STATUS, instance, e))?;
+        .map_err(fail(service::STATUS, instance))?;
     let event_service = node
         .service_builder(&name(service::EVENTS)?)
         .event()
         .max_notifiers(1)
-        .max_listeners(MAX_SUBSCRIBERS)
+        .max_listeners(MAX_NODES)
+        .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| failure(service::EVENTS, instance, e))?;
+        .map_err(fail(service::EVENTS, instance))?;
     Ok(Ports {
-        setpoints: setpoint_service
-            .subscriber_builder()
+        commands: command_service
+            .server_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|e| failure(service::SETPOINT, instance, e))?,
-        replies: reply_service
+            .map_err(fail(service::COMMAND, instance))?,
+        command_ready: ready_service.listener_builder().create().map_err(fail(service::COMMAND_READY, instance))?,
+        legacy_setpoints: legacy_service.subscriber_builder().create().map_err(fail(service::SETPOINT, instance))?,
+        legacy_replies: legacy_reply_service
             .publisher_builder()
             .create()
-            .map_err(|e| failure(service::SETPOINT_REPLY, instance, e))?,
+            .map_err(fail(service::SETPOINT_REPLY, instance))?,
         telemetry: telemetry_service
             .publisher_builder()
             .max_loaned_samples(4)
             .create()
-            .map_err(|e| failure(service::TELEMETRY, instance, e))?,
-        status: status_service.publisher_builder().create().map_err(|e| failure(service::STATUS, instance, e))?,
-        events: event_service.notifier_builder().create().map_err(|e| failure(service::EVENTS, instance, e))?,
+            .map_err(fail(service::TELEMETRY, instance))?,
+        status: status_service.publisher_builder().create().map_err(fail(service::STATUS, instance))?,
+        events: event_service.notifier_builder().create().map_err(fail(service::EVENTS, instance))?,
         node,
+        instance: instance.to_owned(),
     })
 }
 
-/// Why the daemon's services could not be set up.
+/// Why the daemon's services could not be set up or served.
 #[derive(Debug, thiserror::Error)]
 pub enum CommsError {
     #[error("instance {instance:?} already has a running fingerd")]
@@ -148,6 +201,14 @@ pub enum CommsError {
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+}
+
+/// `failure` as a `map_err` argument.
+fn fail<'a, E: std::error::Error + Send + Sync + 'static>(
+    what: &'static str,
+    instance: &'a str,
+) -> impl FnOnce(E) -> CommsError + 'a {
+    move |e| failure(what, instance, e)
 }
 
 fn failure(what: &'static str, instance: &str, error: impl std::error::Error + Send + Sync + 'static) -> CommsError {
@@ -181,153 +242,259 @@ pub struct Hand<'a> {
     pub heartbeat: &'a Heartbeat,
 }
 
-/// Serves until `stop` is raised.
-pub fn serve<C: Clock>(ports: &Ports, hand: Hand<'_>, clock: &C, stop: &AtomicBool) -> CommsCounters {
-    let Hand { arbiter, loop_ports, stats, template, log, heartbeat } = hand;
-    let mut trips_seen = 0;
+/// What the comms thread remembers between wakes: what telemetry last said of each finger, and
+/// what it last reported.
+struct Seen {
+    trips: u64,
+    owners: [u64; MAX_FINGERS],
+    faults: [u32; MAX_FINGERS],
+    modes: [u8; MAX_FINGERS],
+    setpoints_deg: [f64; MAX_FINGERS],
+}
+
+/// Serves until `stop` is raised; fails only if the WaitSet cannot be set up.
+pub fn serve<C: Clock>(
+    ports: &Ports,
+    hand: Hand<'_>,
+    clock: &C,
+    stop: &AtomicBool,
+) -> Result<CommsCounters, CommsError> {
     let mut counters = CommsCounters::default();
-    let mut last_status_ns = 0;
-    let mut last_stats_log_ns = clock.now_ns();
-    let mut last_cleanup_ns = clock.now_ns();
-    let mut owners = [0u64; MAX_FINGERS];
-    let mut faults = [0u32; MAX_FINGERS];
-    let mut modes = [0u8; MAX_FINGERS];
-    let mut setpoints_deg = [0f64; MAX_FINGERS];
+    let instance = ports.instance.as_str();
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(fail("waitset", instance))?;
+    let ready = waitset.attach_notification(&ports.command_ready).map_err(fail("waitset", instance))?;
+    let tick = waitset.attach_interval(TICK).map_err(fail("waitset", instance))?;
+    let mut seen = Seen {
+        trips: 0,
+        owners: [0; MAX_FINGERS],
+        faults: [0; MAX_FINGERS],
+        modes: [0; MAX_FINGERS],
+        setpoints_deg: [0.0; MAX_FINGERS],
+    };
+    let mut hand = hand;
+    let mut ticks: u64 = 0;
+    notify(ports, event::STARTED, &mut counters);
     while !stop.load(Ordering::Relaxed) {
+        let (mut woken, mut ticked) = (false, false);
+        let waited = waitset.wait_and_process_once_with_timeout(
+            |id| {
+                woken |= id.has_event_from(&ready);
+                ticked |= id.has_event_from(&tick);
+                CallbackProgression::Continue
+            },
+            10 * TICK,
+        );
+        if waited.is_err() {
+            counters.receive_errors += 1;
+            ticked = true;
+        }
+        if woken && ports.command_ready.try_wait(|_| {}).is_err() {
+            counters.receive_errors += 1;
+        }
+        // Commands are answered on every wake, whoever woke the thread: a client that sends
+        // without notifying is still served within a tick.
         let now = clock.now_ns();
-        loop {
-            match ports.setpoints.receive() {
-                Ok(Some(sample)) => {
-                    let setpoint = *sample;
-                    let (verdict, command) = arbiter.submit(&setpoint, now);
-                    if let Some((index, command)) = command {
-                        loop_ports.commands[index].write(command);
-                    }
-                    let (accepted, code, reason) = match &verdict {
-                        Verdict::Accepted => (1, refusal::NONE, String::new()),
-                        Verdict::Refused { code, reason } => {
-                            let _ = log.send(Report::Refused {
-                                finger: setpoint.finger.as_str().to_owned(),
-                                client_id: setpoint.client_id,
-                                reason: reason.clone(),
-                            });
-                            (0, *code, reason.clone())
-                        }
-                    };
-                    let reply = SetpointReply {
-                        version: PROTOCOL_VERSION,
-                        accepted,
-                        reason_code: code,
-                        _reserved: 0,
-                        client_id: setpoint.client_id,
-                        sequence: setpoint.sequence,
-                        finger: setpoint.finger,
-                        reason: text_field::<REASON_LEN>(&reason),
-                    };
-                    if ports.replies.send_copy(reply).is_err() {
-                        counters.send_errors += 1;
-                    }
+        answer_commands(ports, &mut hand, now, &mut counters);
+        if !ticked {
+            continue;
+        }
+        ticks += 1;
+        refuse_legacy_setpoints(ports, hand.arbiter.epoch(), &mut counters);
+        for (index, command) in hand.arbiter.expire(now) {
+            hand.loop_ports.commands[index].write(command);
+        }
+        forward_telemetry(ports, &mut hand, &mut seen, &mut counters);
+        report_owners(ports, &hand, &mut seen, &mut counters);
+        if ticks % CLEANUP_TICKS == 0 {
+            // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
+            remove_stale_resources(ports.node.config());
+        }
+        if ticks % STATS_LOG_TICKS == 0 {
+            let _ = hand.log.send(Report::Stats(*hand.stats.read()));
+        }
+        if ticks % STATUS_TICKS == 1 {
+            publish_status(ports, &mut hand, &seen, now, &mut counters);
+        }
+    }
+    notify(ports, event::SHUTDOWN, &mut counters);
+    Ok(counters)
+}
+
+fn notify(ports: &Ports, id: usize, counters: &mut CommsCounters) {
+    if ports.events.notify_with_custom_event_id(EventId::new(id)).is_err() {
+        counters.send_errors += 1;
+    }
+}
+
+/// Judges every command waiting on the server, answers each on its own request, hands the loop the
+/// accepted ones, and tells waiting clients that verdicts are there.
+fn answer_commands(ports: &Ports, hand: &mut Hand<'_>, now: u64, counters: &mut CommsCounters) {
+    let mut answered = false;
+    loop {
+        match ports.commands.receive() {
+            Ok(Some(request)) => {
+                let setpoint = *request.payload();
+                let reply = judge(hand, &setpoint, now);
+                if request.send_copy(reply).is_err() {
+                    counters.send_errors += 1;
                 }
-                Ok(None) => break,
-                Err(_) => {
-                    counters.receive_errors += 1;
-                    break;
-                }
+                answered = true;
+            }
+            Ok(None) => break,
+            Err(_) => {
+                counters.receive_errors += 1;
+                break;
             }
         }
-        for (index, command) in arbiter.expire(now) {
-            loop_ports.commands[index].write(command);
+    }
+    if answered {
+        notify(ports, event::REPLIED, counters);
+    }
+}
+
+/// The arbiter's verdict on one command as its reply; an accepted command reaches the loop.
+fn judge(hand: &mut Hand<'_>, setpoint: &Setpoint, now: u64) -> SetpointReply {
+    let (verdict, command) = hand.arbiter.submit(setpoint, now);
+    if let Some((index, command)) = command {
+        hand.loop_ports.commands[index].write(command);
+    }
+    let (accepted, code, reason) = match verdict {
+        Verdict::Accepted => (1, refusal::NONE, String::new()),
+        Verdict::Refused { code, reason } => {
+            let _ = hand.log.send(Report::Refused {
+                finger: setpoint.finger.as_str().to_owned(),
+                client_id: setpoint.client_id,
+                reason: reason.clone(),
+            });
+            (0, code, reason)
         }
-        let mut fault_rose = false;
-        let trips = heartbeat.trips();
-        if trips != trips_seen {
-            // The loop stalled: every finger is faulted, though no telemetry says so yet.
-            trips_seen = trips;
-            fault_rose = true;
-            for finger_faults in faults.iter_mut().take(template.fingers.len()) {
-                *finger_faults |= fault::LOOP_STALLED;
-            }
-        }
-        const LATCHING: u32 = fault::SENSOR_INVALID | fault::LOOP_STALLED;
-        while let Some(sample) = loop_ports.telemetry.pop() {
-            for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
-                let f = &sample.finger[i];
-                let latched = f.faults & LATCHING;
-                fault_rose |= latched & !faults[i] != 0;
-                if latched != faults[i] & LATCHING {
-                    let finger = template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
-                    let flags = if latched == 0 { 0 } else { f.faults };
-                    let _ = log.send(Report::Faults { finger, flags });
-                }
-                faults[i] = f.faults;
-                modes[i] = f.mode;
-                setpoints_deg[i] = f.setpoint_deg;
-            }
-            if ports.telemetry.send_copy(sample).is_err() {
-                counters.send_errors += 1;
-            }
-        }
-        if fault_rose && ports.events.notify_with_custom_event_id(EventId::new(event::FAULT)).is_err() {
-            counters.send_errors += 1;
-        }
-        for (i, base) in template.fingers.iter().enumerate() {
-            let owner = arbiter.report(i).owner.map_or(0, |o| o.client_id);
-            if owner != owners[i] {
-                owners[i] = owner;
-                let _ = log.send(Report::Owner { finger: base.name.as_str().to_owned(), client_id: owner });
-                if ports.events.notify_with_custom_event_id(EventId::new(event::STATUS)).is_err() {
+    };
+    reply(setpoint.client_id, setpoint.sequence, setpoint.finger, (accepted, code, &reason), hand.arbiter.epoch())
+}
+
+fn reply(
+    client_id: u64,
+    sequence: u64,
+    finger: softfinger_shared::FingerName,
+    (accepted, reason_code, reason): (u8, u8, &str),
+    epoch: u32,
+) -> SetpointReply {
+    SetpointReply {
+        version: PROTOCOL_VERSION,
+        accepted,
+        reason_code,
+        epoch,
+        client_id,
+        sequence,
+        finger,
+        reason: text_field::<REASON_LEN>(reason),
+    }
+}
+
+/// Answers every protocol-1 setpoint with a refusal that says where commands go now.
+fn refuse_legacy_setpoints(ports: &Ports, epoch: u32, counters: &mut CommsCounters) {
+    loop {
+        match ports.legacy_setpoints.receive() {
+            Ok(Some(sample)) => {
+                let old = *sample;
+                let refused =
+                    reply(old.client_id, old.sequence, old.finger, (0, refusal::WRONG_VERSION, RETIRED), epoch);
+                if ports.legacy_replies.send_copy(refused).is_err() {
                     counters.send_errors += 1;
                 }
             }
-        }
-        if now.saturating_sub(last_cleanup_ns) >= STALE_CLEANUP_NS {
-            // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
-            last_cleanup_ns = now;
-            remove_stale_resources(ports.node.config());
-        }
-        if now.saturating_sub(last_stats_log_ns) >= 10_000_000_000 {
-            last_stats_log_ns = now;
-            let _ = log.send(Report::Stats(*stats.read()));
-        }
-        if now.saturating_sub(last_status_ns) >= 100_000_000 {
-            last_status_ns = now;
-            let loop_stats = *stats.read();
-            let mut status = Status {
-                version: PROTOCOL_VERSION,
-                finger_count: template.fingers.len() as u8,
-                real_time: template.real_time.into(),
-                _reserved: 0,
-                rate_hz: template.rate_hz,
-                cycles: loop_stats.cycles,
-                overruns: loop_stats.overruns,
-                max_wake_latency_ns: loop_stats.max_wake_latency_ns,
-                max_execution_ns: loop_stats.max_execution_ns,
-                telemetry_dropped: loop_stats.telemetry_dropped,
-                finger: [template.fingers[0]; MAX_FINGERS],
-            };
-            for (i, base) in template.fingers.iter().enumerate() {
-                let report = arbiter.report(i);
-                status.finger[i] = FingerStatus {
-                    setpoint_deg: setpoints_deg[i],
-                    owner_client_id: report.owner.map_or(0, |o| o.client_id),
-                    owner_priority: report.owner.map_or(0, |o| o.priority),
-                    lease_left_ms: report.owner.map_or(0, |o| o.lease_until_ns.saturating_sub(now) / 1_000_000),
-                    setpoints_accepted: report.accepted,
-                    setpoints_refused: report.refused,
-                    faults: faults[i],
-                    mode: modes[i],
-                    ..*base
-                };
+            Ok(None) => break,
+            Err(_) => {
+                counters.receive_errors += 1;
+                break;
             }
-            if ports.status.send_copy(status).is_err() {
-                counters.send_errors += 1;
-            }
-        }
-        // A 1 ms cadence: setpoints reach the loop within about a millisecond.
-        if ports.node.wait(Duration::from_millis(1)).is_err() {
-            std::thread::sleep(Duration::from_millis(1));
         }
     }
-    let _ = ports.events.notify_with_custom_event_id(EventId::new(event::SHUTDOWN));
-    counters
+}
+
+/// Publishes the loop's telemetry and raises a fault event for every fault newly latched.
+fn forward_telemetry(ports: &Ports, hand: &mut Hand<'_>, seen: &mut Seen, counters: &mut CommsCounters) {
+    let fingers = hand.template.fingers.len();
+    let mut fault_rose = false;
+    let trips = hand.heartbeat.trips();
+    if trips != seen.trips {
+        // The loop stalled: every finger is faulted, though no telemetry says so yet.
+        seen.trips = trips;
+        fault_rose = true;
+        for finger_faults in seen.faults.iter_mut().take(fingers) {
+            *finger_faults |= fault::LOOP_STALLED;
+        }
+    }
+    const LATCHING: u32 = fault::SENSOR_INVALID | fault::LOOP_STALLED | fault::VALVE_WRITE_FAILED;
+    while let Some(sample) = hand.loop_ports.telemetry.pop() {
+        for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
+            let f = &sample.finger[i];
+            let latched = f.faults & LATCHING;
+            fault_rose |= latched & !seen.faults[i] != 0;
+            if latched != seen.faults[i] & LATCHING {
+                let finger = hand.template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
+                let flags = if latched == 0 { 0 } else { f.faults };
+                let _ = hand.log.send(Report::Faults { finger, flags });
+            }
+            seen.faults[i] = f.faults;
+            seen.modes[i] = f.mode;
+            seen.setpoints_deg[i] = f.setpoint_deg;
+        }
+        if ports.telemetry.send_copy(sample).is_err() {
+            counters.send_errors += 1;
+        }
+    }
+    if fault_rose {
+        notify(ports, event::FAULT, counters);
+    }
+}
+
+/// Logs and announces (a status event) every change of a finger's owner.
+fn report_owners(ports: &Ports, hand: &Hand<'_>, seen: &mut Seen, counters: &mut CommsCounters) {
+    for (i, base) in hand.template.fingers.iter().enumerate() {
+        let owner = hand.arbiter.report(i).owner.map_or(0, |o| o.client_id);
+        if owner != seen.owners[i] {
+            seen.owners[i] = owner;
+            let _ = hand.log.send(Report::Owner { finger: base.name.as_str().to_owned(), client_id: owner });
+            notify(ports, event::STATUS, counters);
+        }
+    }
+}
+
+fn publish_status(ports: &Ports, hand: &mut Hand<'_>, seen: &Seen, now: u64, counters: &mut CommsCounters) {
+    let loop_stats = *hand.stats.read();
+    let template = hand.template;
+    let mut status = Status {
+        version: PROTOCOL_VERSION,
+        finger_count: template.fingers.len() as u8,
+        real_time: template.real_time.into(),
+        epoch: hand.arbiter.epoch(),
+        rate_hz: template.rate_hz,
+        cycles: loop_stats.cycles,
+        overruns: loop_stats.overruns,
+        max_wake_latency_ns: loop_stats.max_wake_latency_ns,
+        max_execution_ns: loop_stats.max_execution_ns,
+        telemetry_dropped: loop_stats.telemetry_dropped,
+        finger: [template.fingers[0]; MAX_FINGERS],
+    };
+    for (i, base) in template.fingers.iter().enumerate() {
+        let report = hand.arbiter.report(i);
+        status.finger[i] = FingerStatus {
+            setpoint_deg: seen.setpoints_deg[i],
+            owner_client_id: report.owner.map_or(0, |o| o.client_id),
+            owner_priority: report.owner.map_or(0, |o| o.priority),
+            lease_left_ms: report.owner.map_or(0, |o| o.lease_until_ns.saturating_sub(now) / 1_000_000),
+            setpoints_accepted: report.accepted,
+            setpoints_refused: report.refused,
+            faults: seen.faults[i],
+            mode: seen.modes[i],
+            ..*base
+        };
+    }
+    if ports.status.send_copy(status).is_err() {
+        counters.send_errors += 1;
+    }
 }

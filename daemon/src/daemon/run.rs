@@ -40,6 +40,13 @@ pub enum RunError {
     LoopPanicked,
 }
 
+/// A fresh run's epoch: random (std's per-process hash keys, drawn from the OS), never 0.
+fn fresh_epoch() -> u32 {
+    use std::hash::{BuildHasher, RandomState};
+    let drawn = RandomState::new().hash_one(std::process::id()) as u32;
+    drawn.max(1)
+}
+
 fn thread(what: &'static str) -> impl FnOnce(std::io::Error) -> RunError {
     move |source| RunError::Thread { what, source }
 }
@@ -147,7 +154,8 @@ fn serve<B: Backend + Send + 'static>(
             max_pressure_kpa: f.limits.max_pressure_kpa.min(supply),
         })
         .collect();
-    let mut arbiter = Arbiter::new(limits);
+    let epoch = fresh_epoch();
+    let mut arbiter = Arbiter::new(limits, epoch);
     let template = StatusTemplate {
         rate_hz: config.control_loop.rate_hz,
         real_time: report.real_time(),
@@ -173,7 +181,7 @@ fn serve<B: Backend + Send + 'static>(
     };
     let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
     tracing::info!(
-        "instance {instance:?}: {} finger(s) {names:?} at {} Hz on {backend_name}{}",
+        "instance {instance:?}, epoch {epoch:#x}: {} finger(s) {names:?} at {} Hz on {backend_name}{}",
         names.len(),
         config.control_loop.rate_hz,
         if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }
@@ -198,13 +206,14 @@ fn serve<B: Backend + Send + 'static>(
         log: &log,
         heartbeat: &heartbeat,
     };
-    let counters = comms::serve(&ports, hand, &clock, signalled);
+    let served = comms::serve(&ports, hand, &clock, signalled);
     supervisor::notify_stopping();
     drop(log);
     let _ = housekeeper.join();
     stop.store(true, Ordering::Relaxed);
     let _ = supervisor.join();
     loop_thread.join().map_err(|_| RunError::LoopPanicked)?;
+    let counters = served?;
     let stats = *stats_out.read();
     tracing::info!(
         "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} hardware errors, {} send and {} receive errors",

@@ -195,6 +195,7 @@ fn main() -> ExitCode {
             ExitCode::from(match e {
                 ClientError::Input(_) => 2,
                 ClientError::Refused { .. } => 3,
+                ClientError::DaemonRestarted { .. } => 4,
                 _ => 1,
             })
         }
@@ -481,6 +482,7 @@ fn status_json(status: &Status) -> serde_json::Value {
         .collect();
     serde_json::json!({
         "protocol_version": status.version,
+        "epoch": status.epoch,
         "rate_hz": status.rate_hz,
         "real_time": status.real_time == 1,
         "cycles": status.cycles,
