@@ -39,6 +39,7 @@ fn main() {
     let mut exec = histogram();
     let mut overruns = (None, 0u64);
     let mut setpoint_latency = histogram();
+    let mut round_trip = histogram();
     let mut pending: Option<(f64, u64)> = None;
     let mut next_setpoint = Instant::now();
     let fingers = ["thumb", "index", "middle", "ring", "little"];
@@ -52,7 +53,9 @@ fn main() {
             toggle = !toggle;
             let angle = if toggle { 30.5 } else { 30.0 };
             let sent = monotonic_ns();
-            hand.send("index", setpoint_kind::ANGLE, angle, 1, 0).expect("send");
+            let sequence = hand.send("index", setpoint_kind::ANGLE, angle, 1, 0).expect("send");
+            hand.verdict(sequence, Duration::from_secs(1)).expect("accepted");
+            round_trip.saturating_record(monotonic_ns().saturating_sub(sent).max(1));
             pending = Some((angle, sent));
             next_setpoint = Instant::now() + Duration::from_millis(20);
         }
@@ -102,6 +105,12 @@ fn main() {
         percentile(&setpoint_latency, 0.5),
         percentile(&setpoint_latency, 0.99),
         percentile(&setpoint_latency, 1.0)
+    );
+    println!(
+        "command → verdict round trip µs: p50 {:.0} p99 {:.0} max {:.0}",
+        percentile(&round_trip, 0.5),
+        percentile(&round_trip, 0.99),
+        percentile(&round_trip, 1.0)
     );
     println!("telemetry samples lost per subscriber: {lost:?} (received {received:?})");
 }

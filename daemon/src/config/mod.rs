@@ -71,6 +71,9 @@ config_table! {
         priority: u8 = 80, Range::Within(1.0, 99.0);
         /// A CPU to pin the loop thread to.
         cpu: Option<usize> = None, Range::Within(0.0, 1023.0);
+        /// SCHED_FIFO priority of the comms thread, which answers clients' commands and forwards
+        /// telemetry (0: the normal scheduler); below `priority`, so it never delays the loop.
+        comms_priority: u8 = 70, Range::Within(0.0, 98.0);
         /// Refuse to run when SCHED_FIFO or mlockall is refused; otherwise `fingerd run` warns with
         /// the errno text and runs on.
         require_real_time: bool = false, Range::Any;

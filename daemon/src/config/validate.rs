@@ -29,6 +29,13 @@ impl Config {
         self.supply.check_ranges(&|key| format!("supply.{key}"))?;
         let rate = self.control_loop.rate_hz;
         within("loop.stall_ms".into(), self.control_loop.stall_ms, 4e3 / rate, 10_000.0)?;
+        let (loop_priority, comms_priority) = (self.control_loop.priority, self.control_loop.comms_priority);
+        if comms_priority >= loop_priority {
+            return Err((
+                "loop.comms_priority".into(),
+                format!("must be below loop.priority ({loop_priority}), got {comms_priority}"),
+            ));
+        }
         if self.fingers.len() > softfinger_shared::MAX_FINGERS {
             return Err((
                 "finger".into(),

@@ -196,6 +196,14 @@ fn serve<B: Backend + Send + 'static>(
     .spawn()
     .map_err(thread("supervisor"))?;
     supervisor::notify_ready();
+    if config.control_loop.comms_priority > 0 {
+        // This thread serves the clients from here on; the threads it started keep the normal
+        // scheduler.
+        let comms = RealTimeSettings { priority: config.control_loop.comms_priority, cpu: None, lock_memory: false };
+        if let Some(refused) = make_real_time(&comms).fifo_refused {
+            tracing::warn!("comms thread: real time refused: {refused}");
+        }
+    }
     let clock = MonotonicClock;
     let started = clock.now_ns();
     let hand = comms::Hand {
