@@ -1,0 +1,528 @@
+"""A client of fingerd over iceoryx2's Python bindings, written from docs/ipc.md (protocol 2):
+connect to an instance, command fingers (angle, pressure, vent, release, clear-fault), hold one
+under a lease that a thread renews, read the status, the telemetry and the daemon's events."""
+
+from __future__ import annotations
+
+import ctypes
+import enum
+import os
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Iterator, Optional
+
+import iceoryx2 as iox2
+
+from softfinger import _wire as wire
+
+DEFAULT_INSTANCE = "softfinger"
+
+
+class Kind(enum.IntEnum):
+    """What a command asks of a finger."""
+
+    ANGLE = 0
+    VENT = 1
+    RELEASE = 2
+    CLEAR_FAULT = 3
+    PRESSURE = 4
+
+
+class Reason(enum.IntEnum):
+    """Why the daemon refused a command."""
+
+    NONE = 0
+    UNKNOWN_FINGER = 1
+    NOT_A_NUMBER = 2
+    OUT_OF_LIMITS = 3
+    STALE_SEQUENCE = 4
+    STALE_TIMESTAMP = 5
+    LOWER_PRIORITY = 6
+    WRONG_VERSION = 7
+    UNKNOWN_KIND = 8
+    FAULTED = 9
+    DAEMON_RESTARTED = 10
+
+
+class Mode(enum.IntEnum):
+    """A finger's operating mode."""
+
+    VENTED = 0
+    TRACKING = 1
+    FAULTED = 2
+    HOLDING = 3
+    TRACKING_PRESSURE = 4
+
+
+class Event(enum.IntEnum):
+    """Event ids on the daemon's `events` service."""
+
+    FAULT = 1
+    STATUS = 2
+    SHUTDOWN = 3
+    STARTED = 4
+    REPLIED = 5
+
+
+FAULT_NAMES = {
+    1 << 0: "sensor invalid",
+    1 << 1: "over pressure",
+    1 << 2: "lease expired",
+    1 << 3: "ADC read error",
+    1 << 4: "sensor voltage out of range",
+    1 << 5: "sensor stuck",
+    1 << 6: "no new conversion",
+    1 << 7: "bad zero at start",
+    1 << 8: "loop stalled",
+    1 << 9: "valve write failed",
+}
+LEASE_EXPIRED = 1 << 2
+
+
+def describe_faults(bits: int) -> str:
+    """The names of the fault bits set, joined by ', '."""
+    return ", ".join(name for bit, name in FAULT_NAMES.items() if bits & bit)
+
+
+class SoftfingerError(Exception):
+    """Any failure of the client."""
+
+
+class NoDaemon(SoftfingerError):
+    """No fingerd serves the instance."""
+
+
+class NotResponding(SoftfingerError):
+    """A fingerd process is alive on the instance but publishes nothing (stopped or hung)."""
+
+
+class DaemonRestarted(SoftfingerError):
+    """The daemon this client connected to is gone and another runs: connect again."""
+
+
+class Timeout(SoftfingerError):
+    """No answer in time."""
+
+
+class Refused(SoftfingerError):
+    """The daemon refused a command; `code` is a `Reason`."""
+
+    def __init__(self, code: int, reason: str) -> None:
+        super().__init__(f"refused by fingerd (code {code}): {reason}")
+        self.code = code
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Finger:
+    """A finger of the hand and its limits."""
+
+    name: str
+    min_angle_deg: float
+    max_angle_deg: float
+    max_pressure_kpa: float
+
+
+@dataclass(frozen=True)
+class FingerState:
+    """A finger in the status."""
+
+    name: str
+    mode: Mode
+    faults: int
+    setpoint_deg: float
+    owner_client_id: int
+    owner_priority: int
+    lease_left_ms: int
+    setpoints_accepted: int
+    setpoints_refused: int
+
+
+@dataclass(frozen=True)
+class HandStatus:
+    """The daemon's status: its run, the loop's statistics, every finger."""
+
+    epoch: int
+    rate_hz: float
+    real_time: bool
+    cycles: int
+    overruns: int
+    max_wake_latency_us: float
+    max_execution_us: float
+    telemetry_dropped: int
+    fingers: tuple[FingerState, ...]
+
+
+def _config(instance: str) -> "iox2.config.Config":
+    valid = 0 < len(instance) <= 32 and all(c.isascii() and (c.isalnum() or c in "_-") for c in instance)
+    if not valid:
+        raise ValueError(f"instance {instance!r} must be 1 to 32 ASCII letters, digits, '_' or '-'")
+    config = iox2.config.default()
+    config.global_cfg.prefix = iox2.FileName.new(f"sf_{instance}_")
+    return config
+
+
+def _monotonic_ns() -> int:
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+def _copy(payload: "ctypes._Pointer", kind: type) -> ctypes.Structure:
+    value = kind()
+    ctypes.memmove(ctypes.byref(value), payload, ctypes.sizeof(kind))
+    return value
+
+
+def _service(node: "iox2.Node", name: str) -> "iox2.ServiceBuilder":
+    return node.service_builder(iox2.ServiceName.new(name))
+
+
+def connect(instance: Optional[str] = None, timeout_s: float = 1.0) -> "Hand":
+    """Connects to the daemon of `instance` (default: $SOFTFINGER_INSTANCE, else "softfinger")."""
+    return Hand(instance or os.environ.get("SOFTFINGER_INSTANCE", DEFAULT_INSTANCE), timeout_s)
+
+
+class Hand:
+    """A connection to one hand. Its iceoryx2 ports belong to the thread that made it."""
+
+    def __init__(self, instance: str, timeout_s: float = 1.0, epoch: Optional[int] = None) -> None:
+        self.instance = instance
+        self._config = _config(instance)
+        self._node = (
+            iox2.NodeBuilder.new()
+            .config(self._config)
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        try:
+            self._status = _service(self._node, "status").publish_subscribe(wire.Status).open()
+        except iox2.PublishSubscribeOpenError as e:
+            raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
+        self._status_subscriber = self._status.subscriber_builder().create()
+        self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
+        self._sequence = 0
+        self._command_ports: Optional[tuple] = None
+        self._pending: deque = deque()
+        self._answered: deque = deque(maxlen=64)
+        first = self._wait_alive(timeout_s)
+        self.epoch = first.epoch
+        if epoch is not None and epoch != self.epoch:
+            raise DaemonRestarted(f"fingerd on {instance!r} restarted since the connection this one belongs to")
+        self.fingers = tuple(
+            Finger(f.name.text(), f.min_angle_deg, f.max_angle_deg, f.max_pressure_kpa)
+            for f in first.finger[: first.finger_count]
+        )
+
+    # --- status -----------------------------------------------------------------------------
+
+    def _receive_status(self) -> Optional[wire.Status]:
+        latest = None
+        while True:
+            sample = self._status_subscriber.receive()
+            if sample is None:
+                return latest
+            latest = _copy(sample.payload(), wire.Status)
+            sample.delete()
+
+    def _wait_alive(self, timeout_s: float) -> wire.Status:
+        """A status newer than the kept one: only a live daemon publishes (every 100 ms)."""
+        deadline = time.monotonic() + timeout_s
+        first_cycles = None
+        while time.monotonic() < deadline:
+            status = self._receive_status()
+            if status is not None:
+                if first_cycles is None:
+                    first_cycles = status.cycles
+                elif status.cycles > first_cycles:
+                    return status
+            time.sleep(0.005)
+        if self._live_daemon():
+            raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
+        raise NoDaemon(f"no fingerd is running on instance {self.instance!r}")
+
+    def _live_daemon(self) -> bool:
+        for state in iox2.Node.list(iox2.ServiceType.Ipc, self._config):
+            if isinstance(state, iox2.NodeState.Alive):
+                details = state._0.details
+                if details is not None and details.name.as_str() == "fingerd" and details.process_id != os.getpid():
+                    return True
+        return False
+
+    def status(self, timeout_s: float = 1.0) -> HandStatus:
+        """The latest status, waiting up to `timeout_s` for one."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            status = self._receive_status()
+            if status is not None:
+                return HandStatus(
+                    epoch=status.epoch,
+                    rate_hz=status.rate_hz,
+                    real_time=status.real_time == 1,
+                    cycles=status.cycles,
+                    overruns=status.overruns,
+                    max_wake_latency_us=status.max_wake_latency_ns / 1e3,
+                    max_execution_us=status.max_execution_ns / 1e3,
+                    telemetry_dropped=status.telemetry_dropped,
+                    fingers=tuple(
+                        FingerState(
+                            name=f.name.text(),
+                            mode=Mode(f.mode),
+                            faults=f.faults,
+                            setpoint_deg=f.setpoint_deg,
+                            owner_client_id=f.owner_client_id,
+                            owner_priority=f.owner_priority,
+                            lease_left_ms=f.lease_left_ms,
+                            setpoints_accepted=f.setpoints_accepted,
+                            setpoints_refused=f.setpoints_refused,
+                        )
+                        for f in status.finger[: status.finger_count]
+                    ),
+                )
+            if time.monotonic() >= deadline:
+                raise Timeout(f"no status from instance {self.instance!r}")
+            time.sleep(0.005)
+
+    def daemon_restarted(self) -> bool:
+        """True if the daemon now running is another run than this connection's."""
+        return self.status().epoch != self.epoch
+
+    def index(self, finger: str) -> int:
+        """The position of `finger` in telemetry and status."""
+        for i, f in enumerate(self.fingers):
+            if f.name == finger:
+                return i
+        raise ValueError(f"no finger {finger!r}; the hand has {[f.name for f in self.fingers]}")
+
+    # --- commands ---------------------------------------------------------------------------
+
+    def _ports(self) -> tuple:
+        if self._command_ports is None:
+            try:
+                command = (
+                    _service(self._node, "command").request_response(wire.Setpoint, wire.SetpointReply).open()
+                )
+                ready = _service(self._node, "command_ready").event().open()
+                events = _service(self._node, "events").event().open()
+            except (iox2.RequestResponseOpenError, iox2.EventOpenError) as e:
+                raise NoDaemon(f"no fingerd is running on instance {self.instance!r} ({e})") from e
+            self._command_ports = (
+                command.client_builder().create(),
+                ready.notifier_builder().create(),
+                events.listener_builder().create(),
+            )
+        return self._command_ports
+
+    def send(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> int:
+        """Sends a command without waiting for its verdict; returns its sequence number."""
+        if not (0 < len(finger) <= wire.NAME_LEN and all(c.isascii() and (c.isalnum() or c in "_-") for c in finger)):
+            raise ValueError(f"{finger!r} is not a finger name (1 to 16 ASCII letters, digits, '_' or '-')")
+        client, ready, _ = self._ports()
+        self._collect()
+        self._sequence += 1
+        setpoint = wire.Setpoint(
+            version=wire.PROTOCOL_VERSION,
+            kind=int(kind),
+            priority=priority,
+            lease_ms=lease_ms,
+            finger=wire.FingerName.of(finger),
+            client_id=self.client_id,
+            sequence=self._sequence,
+            timestamp_ns=_monotonic_ns(),
+            angle_deg=value if kind == Kind.ANGLE else 0.0,
+            pressure_kpa=value if kind == Kind.PRESSURE else 0.0,
+            epoch=self.epoch,
+        )
+        if len(self._pending) == 8:
+            # The oldest verdict is forgotten; the daemon still judges that command.
+            self._pending.popleft()[1].delete()
+        self._pending.append((self._sequence, client.send_copy(setpoint)))
+        ready.notify()
+        return self._sequence
+
+    def _collect(self) -> None:
+        still = deque()
+        for sequence, pending in self._pending:
+            response = pending.receive()
+            if response is None:
+                still.append((sequence, pending))
+                continue
+            self._answered.append(_copy(response.payload(), wire.SetpointReply))
+            response.delete()
+            pending.delete()
+        self._pending = still
+
+    def _outcome(self, reply: wire.SetpointReply) -> None:
+        if reply.accepted == 1:
+            return
+        if reply.reason_code == Reason.DAEMON_RESTARTED:
+            raise DaemonRestarted(f"fingerd on {self.instance!r} restarted since this client connected")
+        raise Refused(reply.reason_code, reply.reason_text())
+
+    def verdict(self, sequence: int, timeout_s: float = 1.0) -> None:
+        """Waits for the verdict on command `sequence` (on the daemon's `replied` event); raises
+        `Refused` or `DaemonRestarted` if it is not an acceptance."""
+        _, _, events = self._ports()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._collect()
+            for reply in list(self._answered):
+                if reply.sequence == sequence:
+                    self._answered.remove(reply)
+                    return self._outcome(reply)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise Timeout(f"no verdict from fingerd on command {sequence}")
+            events.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
+
+    def refusals(self) -> None:
+        """Raises the first refusal among the verdicts that have arrived, if any."""
+        self._collect()
+        replies = list(self._answered)
+        self._answered.clear()
+        for reply in replies:
+            if reply.reason_code == Reason.DAEMON_RESTARTED:
+                self._outcome(reply)
+        for reply in replies:
+            self._outcome(reply)
+
+    def command(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> None:
+        """Sends a command and waits for its verdict."""
+        self.verdict(self.send(finger, kind, value, priority, lease_ms))
+
+    def set(self, finger: str, angle_deg: float, priority: int = 1, lease_ms: int = 0) -> None:
+        """Takes `finger` to `angle_deg` (it stays there until replaced, or for `lease_ms`)."""
+        self.command(finger, Kind.ANGLE, angle_deg, priority, lease_ms)
+
+    def set_pressure(self, finger: str, pressure_kpa: float, priority: int = 1, lease_ms: int = 0) -> None:
+        """Holds `finger`'s chamber at `pressure_kpa` gauge, whatever its angle map says."""
+        self.command(finger, Kind.PRESSURE, pressure_kpa, priority, lease_ms)
+
+    def vent(self, finger: Optional[str] = None) -> None:
+        """Vents `finger`, or every finger."""
+        for name in [finger] if finger is not None else [f.name for f in self.fingers]:
+            self.command(name, Kind.VENT, priority=255)
+
+    def release(self, finger: str, priority: int = 1) -> None:
+        """Gives `finger` up: it goes to its safe action."""
+        self.command(finger, Kind.RELEASE, priority=priority)
+
+    def clear_fault(self, finger: str) -> None:
+        """Clears `finger`'s latched faults (they latch again if their cause remains)."""
+        self.command(finger, Kind.CLEAR_FAULT, priority=255)
+
+    def stream(
+        self, finger: str, value: float, priority: int = 1, lease_ms: int = 250, kind: Kind = Kind.ANGLE
+    ) -> "LeasedStream":
+        """Holds `finger` at `value` (degrees, or kPa for `Kind.PRESSURE`) under a lease that a
+        thread renews; use it as a context manager, change the target with `set`."""
+        return LeasedStream(self, finger, value, priority, lease_ms, kind)
+
+    # --- telemetry and events ---------------------------------------------------------------
+
+    def telemetry(self, timeout_s: Optional[float] = None) -> Iterator[wire.Telemetry]:
+        """Every telemetry sample from now on (copies; see docs/ipc.md), until `timeout_s` passes
+        without one (None: forever)."""
+        subscriber = (
+            _service(self._node, "telemetry").publish_subscribe(wire.Telemetry).open().subscriber_builder().create()
+        )
+        last = time.monotonic()
+        while True:
+            sample = subscriber.receive()
+            if sample is None:
+                if timeout_s is not None and time.monotonic() - last > timeout_s:
+                    return
+                time.sleep(0.0005)
+                continue
+            last = time.monotonic()
+            value = _copy(sample.payload(), wire.Telemetry)
+            sample.delete()
+            yield value
+
+    def events(self, timeout_s: float) -> list[int]:
+        """The daemon's events (`Event` ids) that arrive within `timeout_s`."""
+        if not hasattr(self, "_listener"):
+            self._listener = _service(self._node, "events").event().open().listener_builder().create()
+        if timeout_s <= 0:
+            # A zero timeout would block: iceoryx2 waits for ever on it.
+            return [e.id.as_value for e in self._listener.try_wait()]
+        return [e.id.as_value for e in self._listener.timed_wait(iox2.Duration.from_secs_f64(timeout_s))]
+
+
+def to_arrays(samples: list[wire.Telemetry]) -> dict:
+    """Telemetry samples as numpy arrays: `cycle` and `t_s` (N), and per-finger fields (N × fingers)."""
+    import numpy as np
+
+    count = samples[0].finger_count if samples else 0
+    out = {
+        "cycle": np.array([s.cycle for s in samples], dtype=np.uint64),
+        "t_s": np.array([s.t_ns * 1e-9 for s in samples]),
+        "wake_latency_us": np.array([s.timing.wake_latency_ns / 1e3 for s in samples]),
+    }
+    for field in ("setpoint_deg", "plan_deg", "theta_est_deg", "theta_true_deg", "p_ref_kpa", "p_meas_kpa"):
+        out[field] = np.array([[getattr(s.finger[i], field) for i in range(count)] for s in samples]).reshape(-1, count)
+    for field in ("k1", "k2", "mode", "faults"):
+        out[field] = np.array([[getattr(s.finger[i], field) for i in range(count)] for s in samples]).reshape(-1, count)
+    return out
+
+
+class LeasedStream:
+    """A finger held under a lease that a thread of its own renews (with its own connection,
+    since iceoryx2 ports stay on their thread). Leaving the `with` block releases the finger."""
+
+    def __init__(self, hand: Hand, finger: str, value: float, priority: int, lease_ms: int, kind: Kind) -> None:
+        if lease_ms <= 0:
+            raise ValueError("a stream needs a lease (lease_ms > 0)")
+        self.finger = finger
+        self._target = value
+        self._stop = threading.Event()
+        self._started = threading.Event()
+        self.failure: Optional[SoftfingerError] = None
+        args = (hand.instance, hand.epoch, finger, priority, lease_ms, kind)
+        self._thread = threading.Thread(target=self._run, args=args, name=f"lease-{finger}", daemon=True)
+        self._thread.start()
+        self._started.wait()
+        if self.failure is not None:
+            raise self.failure
+
+    def _run(self, instance: str, epoch: int, finger: str, priority: int, lease_ms: int, kind: Kind) -> None:
+        try:
+            hand = Hand(instance, epoch=epoch)
+            sent = self._target
+            hand.command(finger, kind, sent, priority, lease_ms)
+        except SoftfingerError as e:
+            self.failure = e
+            self._started.set()
+            return
+        self._started.set()
+        renew_s = lease_ms / 4e3
+        last = time.monotonic()
+        try:
+            while not self._stop.wait(0.002):
+                target = self._target
+                if target != sent or time.monotonic() - last >= renew_s:
+                    hand.refusals()
+                    hand.send(finger, kind, target, priority, lease_ms)
+                    sent, last = target, time.monotonic()
+            hand.command(finger, Kind.RELEASE, priority=priority)
+        except SoftfingerError as e:
+            self.failure = e
+
+    def set(self, value: float) -> None:
+        """A new target: degrees, or kPa for a pressure stream."""
+        if self.failure is not None:
+            raise self.failure
+        self._target = value
+
+    def close(self) -> None:
+        """Stops renewing and releases the finger (it goes to its safe action)."""
+        self._stop.set()
+        self._thread.join()
+        if self.failure is not None:
+            raise self.failure
+
+    def __enter__(self) -> "LeasedStream":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
