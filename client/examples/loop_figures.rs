@@ -2,8 +2,10 @@
 //! (percentiles), overruns, setpoint-publish to valve-command latency, and the samples lost by
 //! subscribers that keep up while others (up to 8 in all) read too.
 //!
-//! `cargo run --release -p softfinger-client --example loop_figures -- INSTANCE DURATION_S [SUBSCRIBERS]`
-//! against `fingerd run --instance INSTANCE` (see bench/loop-figures.sh).
+//! `cargo run --release -p softfinger-client --example loop_figures -- INSTANCE DURATION_S [SUBSCRIBERS [OUT_DIR]]`
+//! against `fingerd run --instance INSTANCE` (see bench/latency.sh). With OUT_DIR it also writes
+//! `rust_setpoint_latency_us.csv` (one latency per line) and `loop_wake_latency_hist.csv`
+//! (`latency_us,count`), for the plot.
 
 use std::time::{Duration, Instant};
 
@@ -24,6 +26,7 @@ fn main() {
     let instance = args.get(1).cloned().unwrap_or_else(|| "bench".into());
     let duration_s: f64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(60.0);
     let subscribers: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(8).max(1);
+    let out_dir = args.get(4).map(std::path::PathBuf::from);
     let mut hand = match Hand::connect(&instance) {
         Ok(hand) => hand,
         Err(e) => {
@@ -39,6 +42,7 @@ fn main() {
     let mut exec = histogram();
     let mut overruns = (None, 0u64);
     let mut setpoint_latency = histogram();
+    let mut setpoint_latencies_us: Vec<f64> = Vec::new();
     let mut round_trip = histogram();
     let mut pending: Option<(f64, u64)> = None;
     let mut next_setpoint = Instant::now();
@@ -74,7 +78,9 @@ fn main() {
                     if let Some((angle, sent)) = pending
                         && (sample.finger[1].setpoint_deg - angle).abs() < 1e-9
                     {
-                        setpoint_latency.saturating_record(sample.t_ns.saturating_sub(sent).max(1));
+                        let latency_ns = sample.t_ns.saturating_sub(sent).max(1);
+                        setpoint_latency.saturating_record(latency_ns);
+                        setpoint_latencies_us.push(latency_ns as f64 / 1e3);
                         pending = None;
                     }
                 }
@@ -113,4 +119,15 @@ fn main() {
         percentile(&round_trip, 1.0)
     );
     println!("telemetry samples lost per subscriber: {lost:?} (received {received:?})");
+    if let Some(dir) = out_dir {
+        let lines: String = setpoint_latencies_us.iter().map(|us| format!("{us:.1}\n")).collect();
+        std::fs::write(dir.join("rust_setpoint_latency_us.csv"), lines).expect("writing the latencies");
+        let mut hist = String::from("latency_us,count\n");
+        for bucket in wake.iter_linear(1000) {
+            if bucket.count_since_last_iteration() > 0 {
+                hist += &format!("{},{}\n", bucket.value_iterated_to() / 1000, bucket.count_since_last_iteration());
+            }
+        }
+        std::fs::write(dir.join("loop_wake_latency_hist.csv"), hist).expect("writing the histogram");
+    }
 }
