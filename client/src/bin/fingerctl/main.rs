@@ -496,7 +496,8 @@ fn status_json(status: &Status) -> serde_json::Value {
 
 fn print_status(status: &Status) {
     println!(
-        "{} Hz{}, {} cycles, {} overruns, max wake-up latency {:.0} µs, max execution {:.0} µs",
+        "epoch {:#010x}: {} Hz{}, {} cycles, {} overruns, max wake-up latency {:.0} µs, max execution {:.0} µs",
+        status.epoch,
         status.rate_hz,
         if status.real_time == 1 { " (real time)" } else { "" },
         status.cycles,
