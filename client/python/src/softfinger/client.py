@@ -11,7 +11,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Iterator, Optional
+from typing import Any, Iterator, Optional, TypeVar
 
 import iceoryx2 as iox2
 
@@ -168,7 +168,11 @@ def _monotonic_ns() -> int:
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
 
-def _copy(payload: "ctypes._Pointer", kind: type) -> ctypes.Structure:
+Payload = TypeVar("Payload", bound=ctypes.Structure)
+
+
+def _copy(payload: Any, kind: type[Payload]) -> Payload:
+    """A copy of the payload a sample points to, so that the sample can be given back at once."""
     value = kind()
     ctypes.memmove(ctypes.byref(value), payload, ctypes.sizeof(kind))
     return value
@@ -202,9 +206,9 @@ class Hand:
         self._status_subscriber = self._status.subscriber_builder().create()
         self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
         self._sequence = 0
-        self._command_ports: Optional[tuple] = None
-        self._pending: deque = deque()
-        self._answered: deque = deque(maxlen=64)
+        self._command_ports: Optional[tuple[Any, Any, Any]] = None
+        self._pending: deque[tuple[int, Any]] = deque()
+        self._answered: deque[wire.SetpointReply] = deque(maxlen=64)
         first = self._wait_alive(timeout_s)
         self.epoch = first.epoch
         if epoch is not None and epoch != self.epoch:
@@ -285,7 +289,7 @@ class Hand:
 
     def daemon_restarted(self) -> bool:
         """True if the daemon now running is another run than this connection's."""
-        return self.status().epoch != self.epoch
+        return bool(self.status().epoch != self.epoch)
 
     def index(self, finger: str) -> int:
         """The position of `finger` in telemetry and status."""
@@ -296,7 +300,7 @@ class Hand:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def _ports(self) -> tuple:
+    def _ports(self) -> tuple[Any, Any, Any]:
         if self._command_ports is None:
             try:
                 command = (
@@ -341,7 +345,7 @@ class Hand:
         return self._sequence
 
     def _collect(self) -> None:
-        still = deque()
+        still: deque[tuple[int, Any]] = deque()
         for sequence, pending in self._pending:
             response = pending.receive()
             if response is None:
@@ -449,7 +453,7 @@ class Hand:
         return [e.id.as_value for e in self._listener.timed_wait(iox2.Duration.from_secs_f64(timeout_s))]
 
 
-def to_arrays(samples: list[wire.Telemetry]) -> dict:
+def to_arrays(samples: list[wire.Telemetry]) -> dict[str, Any]:
     """Telemetry samples as numpy arrays: `cycle` and `t_s` (N), and per-finger fields (N × fingers)."""
     import numpy as np
 
