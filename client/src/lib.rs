@@ -70,6 +70,11 @@ pub fn ipc<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> 
     move |e| ClientError::Ipc { what, source: Box::new(e) }
 }
 
+/// A daemon's service that could not be opened: no daemon serves the instance.
+fn no_daemon<'a, E: std::fmt::Display>(instance: &'a str, service: &'a str) -> impl FnOnce(E) -> ClientError + 'a {
+    move |e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{service}: {e}") }
+}
+
 /// Opens one of the daemon's publish-subscribe services; a missing one means no daemon.
 fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
@@ -77,10 +82,7 @@ fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
     instance: &str,
 ) -> Result<PortFactory<ipc::Service, T, ()>, ClientError> {
     let service_name = ServiceName::new(name).map_err(ipc("service name"))?;
-    node.service_builder(&service_name)
-        .publish_subscribe::<T>()
-        .open()
-        .map_err(|e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{name}: {e}") })
+    node.service_builder(&service_name).publish_subscribe::<T>().open().map_err(no_daemon(instance, name))
 }
 
 /// A connection to one hand.
@@ -118,18 +120,11 @@ struct CommandPorts {
 
 impl CommandPorts {
     fn open(node: &Node<ipc::Service>, instance: &str) -> Result<Self, ClientError> {
-        let no_daemon = |what: &str| {
-            let detail = what.to_owned();
-            move |e: &dyn std::fmt::Display| ClientError::NoDaemon {
-                instance: instance.to_owned(),
-                detail: format!("{detail}: {e}"),
-            }
-        };
         let client = node
             .service_builder(&ServiceName::new(service::COMMAND).map_err(ipc("service name"))?)
             .request_response::<Setpoint, SetpointReply>()
             .open()
-            .map_err(|e| no_daemon(service::COMMAND)(&e))?
+            .map_err(no_daemon(instance, service::COMMAND))?
             .client_builder()
             .create()
             .map_err(ipc("command client"))?;
@@ -137,7 +132,7 @@ impl CommandPorts {
             .service_builder(&ServiceName::new(service::COMMAND_READY).map_err(ipc("service name"))?)
             .event()
             .open()
-            .map_err(|e| no_daemon(service::COMMAND_READY)(&e))?
+            .map_err(no_daemon(instance, service::COMMAND_READY))?
             .notifier_builder()
             .create()
             .map_err(ipc("command notifier"))?;
@@ -184,7 +179,7 @@ fn events_listener(
     node.service_builder(&ServiceName::new(service::EVENTS).map_err(ipc("service name"))?)
         .event()
         .open()
-        .map_err(|e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("events: {e}") })?
+        .map_err(no_daemon(instance, service::EVENTS))?
         .listener_builder()
         .create()
         .map_err(ipc("event listener"))
