@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # The Python client's tests against a real fingerd: builds fingerd, makes a venv (target/python-venv)
-# with iceoryx2 0.10.0, numpy, pytest and mypy from PyPI, installs the package from client/python,
-# checks its types (mypy --strict) and runs its pytest suite.
+# with iceoryx2 0.10.0, numpy, pytest, mypy and mcap from PyPI, installs the package from
+# client/python, checks its types (mypy --strict) and runs its pytest suite (which also reads a
+# `fingerctl record` MCAP file back with PyPI's mcap reader).
 # Usage: client/python/run-tests.sh [pytest arguments]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-cargo build -q -p softfinger-daemon --bin fingerd
+# The test profile (optimised), as `cargo test` builds them: fingerctl's MCAP recording keeps up
+# with the loop's 5 kHz.
+cargo build -q --profile test -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl
 venv=target/python-venv
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv" 2>/dev/null || {
@@ -14,9 +17,10 @@ if [ ! -x "$venv/bin/python" ]; then
   }
 fi
 pip=("$venv/bin/python" -m pip install -q --disable-pip-version-check)
-"${pip[@]}" iceoryx2==0.10.0 numpy pytest mypy
+"${pip[@]}" iceoryx2==0.10.0 numpy pytest mypy mcap
 "${pip[@]}" --force-reinstall --no-deps ./client/python
 cd client/python
 # iceoryx2 ships no type stubs: its calls are unchecked, everything of the package is.
 "$OLDPWD/$venv/bin/python" -m mypy --strict --ignore-missing-imports --no-error-summary src
-SOFTFINGER_FINGERD="$OLDPWD/target/debug/fingerd" "$OLDPWD/$venv/bin/python" -m pytest -q -p no:cacheprovider tests "$@"
+SOFTFINGER_FINGERD="$OLDPWD/target/debug/fingerd" SOFTFINGER_FINGERCTL="$OLDPWD/target/debug/fingerctl" \
+  "$OLDPWD/$venv/bin/python" -m pytest -q -p no:cacheprovider tests "$@"

@@ -299,6 +299,33 @@ impl Hand {
         Ok(self.status(Duration::from_millis(300))?.epoch != self.epoch)
     }
 
+    /// The configuration the daemon runs with, every default written out, as TOML.
+    pub fn config_toml(&self, timeout: Duration) -> Result<String, ClientError> {
+        let client = self
+            .node
+            .service_builder(&ServiceName::new(service::CONFIG).map_err(ipc("service name"))?)
+            .request_response::<softfinger_shared::ConfigRequest, softfinger_shared::ConfigText>()
+            .open()
+            .map_err(no_daemon(&self.instance, service::CONFIG))?
+            .client_builder()
+            .create()
+            .map_err(ipc("config client"))?;
+        let replied = events_listener(&self.node, &self.instance)?;
+        let request = softfinger_shared::ConfigRequest { version: PROTOCOL_VERSION, _reserved: [0; 6] };
+        let pending = client.send_copy(request).map_err(ipc("asking for the configuration"))?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(response) = pending.receive().map_err(ipc("the configuration"))? {
+                return Ok(response.as_str().to_owned());
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(ClientError::Timeout(format!("the configuration of instance {:?}", self.instance)));
+            }
+            replied.timed_wait(|_| {}, left).map_err(ipc("waiting for the configuration"))?;
+        }
+    }
+
     fn command_ports(&mut self) -> Result<&mut CommandPorts, ClientError> {
         if self.commands.is_none() {
             self.commands = Some(CommandPorts::open(&self.node, &self.instance)?);

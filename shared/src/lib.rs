@@ -14,6 +14,8 @@ pub const MAX_FINGERS: usize = 8;
 pub const NAME_LEN: usize = 16;
 /// Bytes of a refusal reason (UTF-8, NUL-padded).
 pub const REASON_LEN: usize = 96;
+/// Most bytes of the configuration text the daemon serves.
+pub const CONFIG_TEXT_LEN: usize = 65536;
 
 /// A finger's name: ASCII letters, digits, `_` or `-`, NUL-padded to `NAME_LEN` bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
@@ -171,6 +173,42 @@ pub fn text_field<const N: usize>(text: &str) -> [u8; N] {
     }
     out[..end].copy_from_slice(&text.as_bytes()[..end]);
     out
+}
+
+/// Asks the daemon for its configuration: the request of the service `config`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::ConfigRequest")]
+pub struct ConfigRequest {
+    pub version: u16,
+    pub _reserved: [u8; 6],
+}
+
+/// The configuration the daemon runs with, every default written out, as TOML: the response of
+/// the service `config`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("softfinger::ConfigText")]
+pub struct ConfigText {
+    pub version: u16,
+    /// 1 if the text did not fit and was cut at `CONFIG_TEXT_LEN` bytes.
+    pub truncated: u8,
+    pub _reserved: u8,
+    /// Bytes of `text` in use.
+    pub len: u32,
+    /// UTF-8 TOML.
+    pub text: [u8; CONFIG_TEXT_LEN],
+}
+
+impl ConfigText {
+    /// The text (what of it is valid UTF-8).
+    pub fn as_str(&self) -> &str {
+        let bytes = &self.text[..(self.len as usize).min(CONFIG_TEXT_LEN)];
+        match std::str::from_utf8(bytes) {
+            Ok(text) => text,
+            Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
+        }
+    }
 }
 
 /// A finger's operating mode, as reported in telemetry and status.
@@ -373,6 +411,8 @@ pub mod service {
     pub const COMMAND: &str = "command";
     /// Event: a client notifies it after sending a command, to wake the daemon.
     pub const COMMAND_READY: &str = "command_ready";
+    /// Request-response: `ConfigRequest` → `ConfigText`, the configuration in effect.
+    pub const CONFIG: &str = "config";
     /// Protocol 1's setpoint service (pub-sub `LegacySetpoint`), kept to refuse old clients.
     pub const SETPOINT: &str = "setpoint";
     /// Protocol 1's verdicts (pub-sub `SetpointReply`), kept to refuse old clients.
@@ -473,6 +513,8 @@ mod tests {
         assert_eq!(std::mem::size_of::<FingerName>(), 16);
         assert_eq!(std::mem::size_of::<Setpoint>(), 72);
         assert_eq!(std::mem::size_of::<LegacySetpoint>(), 64);
+        assert_eq!(std::mem::size_of::<ConfigRequest>(), 8);
+        assert_eq!(std::mem::size_of::<ConfigText>(), 8 + CONFIG_TEXT_LEN);
         assert_eq!(std::mem::size_of::<SetpointReply>(), 8 + 8 + 8 + 16 + REASON_LEN);
         assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8 + 8);
         assert_eq!(std::mem::size_of::<LoopTiming>(), 32);

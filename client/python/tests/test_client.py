@@ -192,6 +192,14 @@ def test_a_restarted_daemon_refuses_the_old_connection(daemon: Daemon) -> None:
         second.stop()
 
 
+def test_the_daemon_serves_its_configuration(daemon: Daemon) -> None:
+    tomllib = pytest.importorskip("tomllib")
+    hand = daemon.connect()
+    config = tomllib.loads(hand.config_toml())
+    assert [f["name"] for f in config["finger"]] == [f.name for f in hand.fingers]
+    assert config["loop"]["rate_hz"] == hand.status().rate_hz
+
+
 def test_no_daemon_is_named(daemon: Daemon) -> None:
     with pytest.raises(softfinger.NoDaemon):
         softfinger.connect(f"{daemon.instance}x")

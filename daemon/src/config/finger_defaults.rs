@@ -10,7 +10,7 @@ use crate::toml_input::{InputError, Source};
 /// What every `[[finger]]` takes where it says nothing: the tables alike fingers share. A hand then lists
 /// only their names and what differs. A finger's own keys win, key by key; what neither sets takes
 /// the code's default. Valve lines and sensors are each finger's own.
-#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FingerDefaults {
     pub safe_action: Option<SafeAction>,

@@ -15,7 +15,7 @@ use crate::units::kpa_to_pa;
 type Failure = (String, String);
 
 /// What runs the hand.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
     /// The plant-in-the-loop simulation of `[plant]`.
@@ -26,7 +26,7 @@ pub enum BackendKind {
 }
 
 /// What the valve lines are set to at start and at shutdown.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ShutdownValves {
     /// K1 off, K2 on: the finger vents.
@@ -36,7 +36,7 @@ pub enum ShutdownValves {
     Closed,
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct HardwareConfig {
     pub backend: BackendKind,
@@ -80,7 +80,7 @@ impl Default for HardwareConfig {
 }
 
 /// A pressure ADC.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum AdcKind {
     Mcp3204,
@@ -119,7 +119,7 @@ impl AdcKind {
     }
 }
 
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AdcConfig {
     /// What fingers' `sensor.adc` call it.
@@ -163,7 +163,7 @@ impl AdcConfig {
 }
 
 /// A finger's valve lines.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ValvesConfig {
     /// `/dev/gpiochipN`, `gpiochipN` or the chip's label; K1 and K2 on the same chip.
@@ -175,7 +175,7 @@ pub struct ValvesConfig {
 }
 
 /// A finger's pressure sensor.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {
     pub adc: String,

@@ -44,7 +44,7 @@ impl ControllerKind {
 }
 
 /// A whole configuration.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
     #[serde(default, rename = "loop")]
@@ -55,8 +55,9 @@ pub struct Config {
     pub plant: PlantConfig,
     #[serde(default)]
     pub hardware: HardwareConfig,
-    /// What every `[[finger]]` takes where it says nothing (already merged into `fingers`).
-    #[serde(default)]
+    /// What every `[[finger]]` takes where it says nothing (already merged into `fingers`, so the
+    /// effective configuration leaves it out).
+    #[serde(default, skip_serializing)]
     pub finger_defaults: FingerDefaults,
     #[serde(default, rename = "finger")]
     pub fingers: Vec<FingerConfig>,
@@ -97,7 +98,7 @@ config_table! {
 }
 
 /// One finger: its name, calibration, limits, what the controller knows of it, and the gains.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FingerConfig {
     pub name: String,
@@ -279,6 +280,12 @@ impl Config {
         Ok(config)
     }
 
+    /// The configuration in effect, every default written out, as TOML (what the daemon serves
+    /// on its `config` service).
+    pub fn effective_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# the configuration could not be written as TOML: {e}\n"))
+    }
+
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &std::path::Path) -> Result<Self, InputError> {
         Self::parse(&read_file(path)?, &path.display().to_string())
@@ -310,5 +317,21 @@ impl FingerConfig {
     pub fn angle_map(&self) -> AngleMap {
         let c = &self.calibration;
         AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa).expect("calibration validated with the configuration")
+    }
+}
+
+#[cfg(test)]
+mod effective_tests {
+    use super::*;
+
+    #[test]
+    fn the_effective_configuration_reads_back_as_the_same_configuration() {
+        for (text, name) in [(SIM_CONFIG, "sim.toml"), (include_str!("../../../config/rpi-hand.toml"), "rpi-hand.toml")]
+        {
+            let config = Config::parse(text, name).unwrap();
+            let written = config.effective_toml();
+            let again = Config::parse(&written, "effective.toml").unwrap_or_else(|e| panic!("{name}: {e}\n{written}"));
+            assert_eq!(again, config, "{name}");
+        }
     }
 }

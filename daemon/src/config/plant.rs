@@ -22,7 +22,7 @@ macro_rules! plant_keys {
         }
 
         /// A finger's departures from `[plant]`: any plant key, for that finger alone.
-        #[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+        #[derive(Debug, Clone, Default, Deserialize, serde::Serialize, PartialEq)]
         #[serde(deny_unknown_fields)]
         pub struct PlantOverrides {
             $(#[serde(default)] pub $key: Option<$ty>,)*

@@ -16,8 +16,8 @@ use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use softfinger_shared::{
-    FingerStatus, LegacySetpoint, MAX_FINGERS, PROTOCOL_VERSION, REASON_LEN, Setpoint, SetpointReply, Status,
-    Telemetry, event, fault, iceoryx_config, refusal, service, text_field,
+    CONFIG_TEXT_LEN, ConfigRequest, ConfigText, FingerStatus, LegacySetpoint, MAX_FINGERS, PROTOCOL_VERSION,
+    REASON_LEN, Setpoint, SetpointReply, Status, Telemetry, event, fault, iceoryx_config, refusal, service, text_field,
 };
 
 use crate::daemon::arbiter::{Arbiter, Verdict};
@@ -55,6 +55,7 @@ pub struct Ports {
     node: Node<ipc::Service>,
     commands: Server<ipc::Service, Setpoint, (), SetpointReply, ()>,
     command_ready: Listener<ipc::Service>,
+    config: Server<ipc::Service, ConfigRequest, (), ConfigText, ()>,
     legacy_setpoints: Subscriber<ipc::Service, LegacySetpoint, ()>,
     legacy_replies: Publisher<ipc::Service, SetpointReply, ()>,
     telemetry: Publisher<ipc::Service, Telemetry, ()>,
@@ -111,6 +112,16 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(fail(service::COMMAND_READY, instance))?;
+    let config_service = node
+        .service_builder(&name(service::CONFIG)?)
+        .request_response::<ConfigRequest, ConfigText>()
+        .max_clients(MAX_CLIENTS)
+        .max_servers(1)
+        .max_nodes(MAX_NODES)
+        .max_active_requests_per_client(2)
+        .max_response_buffer_size(1)
+        .open_or_create()
+        .map_err(fail(service::CONFIG, instance))?;
     let legacy_service = node
         .service_builder(&name(service::SETPOINT)?)
         .publish_subscribe::<LegacySetpoint>()
@@ -170,6 +181,11 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
             .create()
             .map_err(fail(service::COMMAND, instance))?,
         command_ready: ready_service.listener_builder().create().map_err(fail(service::COMMAND_READY, instance))?,
+        config: config_service
+            .server_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(fail(service::CONFIG, instance))?,
         legacy_setpoints: legacy_service.subscriber_builder().create().map_err(fail(service::SETPOINT, instance))?,
         legacy_replies: legacy_reply_service
             .publisher_builder()
@@ -217,6 +233,8 @@ fn failure(what: &'static str, instance: &str, error: impl std::error::Error + S
 
 /// What the status reports that does not change while the daemon runs.
 pub struct StatusTemplate {
+    /// The configuration in effect, as TOML (`Config::effective_toml`), served on `config`.
+    pub config_toml: String,
     pub rate_hz: f64,
     pub real_time: bool,
     pub fingers: Vec<FingerStatus>,
@@ -303,6 +321,7 @@ pub fn serve<C: Clock>(
         }
         ticks += 1;
         refuse_legacy_setpoints(ports, hand.arbiter.epoch(), &mut counters);
+        answer_config_requests(ports, &hand.template.config_toml, &mut counters);
         for (index, command) in hand.arbiter.expire(now) {
             hand.loop_ports.commands[index].write(command);
         }
@@ -391,6 +410,43 @@ fn reply(
         sequence,
         finger,
         reason: text_field::<REASON_LEN>(reason),
+    }
+}
+
+/// Sends the configuration text to every client that asked for it.
+fn answer_config_requests(ports: &Ports, config_toml: &str, counters: &mut CommsCounters) {
+    let mut answered = false;
+    loop {
+        match ports.config.receive() {
+            Ok(Some(request)) => {
+                let mut len = config_toml.len().min(CONFIG_TEXT_LEN);
+                while !config_toml.is_char_boundary(len) {
+                    len -= 1;
+                }
+                let sent = request.loan_uninit().map(|response| {
+                    let response = response.write_payload(ConfigText {
+                        version: PROTOCOL_VERSION,
+                        truncated: u8::from(len < config_toml.len()),
+                        _reserved: 0,
+                        len: len as u32,
+                        text: text_field::<CONFIG_TEXT_LEN>(config_toml),
+                    });
+                    response.send()
+                });
+                if !matches!(sent, Ok(Ok(()))) {
+                    counters.send_errors += 1;
+                }
+                answered = true;
+            }
+            Ok(None) => break,
+            Err(_) => {
+                counters.receive_errors += 1;
+                break;
+            }
+        }
+    }
+    if answered {
+        notify(ports, event::REPLIED, counters);
     }
 }
 

@@ -157,6 +157,7 @@ fn serve<B: Backend + Send + 'static>(
     let epoch = fresh_epoch();
     let mut arbiter = Arbiter::new(limits, epoch);
     let template = StatusTemplate {
+        config_toml: config.effective_toml(),
         rate_hz: config.control_loop.rate_hz,
         real_time: report.real_time(),
         fingers: config

@@ -17,7 +17,7 @@ use crate::interface::ValveCommand;
 use crate::interface::{EmergencyStop, HardwareError, ValveBank};
 
 /// A line of a chip, by offset or by the name the device tree (or gpio-sim) gives it.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(untagged)]
 pub enum LineId {
     Offset(u32),

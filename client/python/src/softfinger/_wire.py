@@ -9,6 +9,7 @@ PROTOCOL_VERSION = 2
 MAX_FINGERS = 8
 NAME_LEN = 16
 REASON_LEN = 96
+CONFIG_TEXT_LEN = 65536
 
 
 class FingerName(ctypes.Structure):
@@ -166,4 +167,30 @@ class Status(ctypes.Structure):
         return "softfinger::Status"
 
 
-SIZES = {Setpoint: 72, SetpointReply: 136, FingerTelemetry: 96, Telemetry: 824, FingerStatus: 88, Status: 760}
+class ConfigRequest(ctypes.Structure):
+    """Asks for the daemon's configuration: the request of the service `config` (8 bytes)."""
+
+    _fields_ = [("version", ctypes.c_uint16), ("_reserved", ctypes.c_uint8 * 6)]
+
+    @staticmethod
+    def type_name() -> str:
+        return "softfinger::ConfigRequest"
+
+
+class ConfigText(ctypes.Structure):
+    """The configuration in effect as TOML: the response of `config` (65544 bytes)."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint16),
+        ("truncated", ctypes.c_uint8),
+        ("_reserved", ctypes.c_uint8),
+        ("len", ctypes.c_uint32),
+        ("text", ctypes.c_uint8 * CONFIG_TEXT_LEN),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "softfinger::ConfigText"
+
+
+SIZES = {ConfigRequest: 8, ConfigText: 8 + CONFIG_TEXT_LEN, Setpoint: 72, SetpointReply: 136, FingerTelemetry: 96, Telemetry: 824, FingerStatus: 88, Status: 760}

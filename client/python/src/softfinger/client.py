@@ -291,6 +291,24 @@ class Hand:
         """True if the daemon now running is another run than this connection's."""
         return bool(self.status().epoch != self.epoch)
 
+    def config_toml(self, timeout_s: float = 2.0) -> str:
+        """The configuration the daemon runs with, every default written out, as TOML."""
+        service = _service(self._node, "config").request_response(wire.ConfigRequest, wire.ConfigText).open()
+        client = service.client_builder().create()
+        events = _service(self._node, "events").event().open().listener_builder().create()
+        pending = client.send_copy(wire.ConfigRequest(version=wire.PROTOCOL_VERSION))
+        deadline = time.monotonic() + timeout_s
+        while True:
+            response = pending.receive()
+            if response is not None:
+                text = _copy(response.payload(), wire.ConfigText)
+                response.delete()
+                return bytes(text.text[: text.len]).decode("utf-8", "replace")
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise Timeout(f"no configuration from instance {self.instance!r}")
+            events.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
+
     def index(self, finger: str) -> int:
         """The position of `finger` in telemetry and status."""
         for i, f in enumerate(self.fingers):

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use clap::{Parser, Subcommand};
 
 mod calibrate_angle;
+mod mcap_record;
 use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
 
 #[derive(Parser)]
@@ -92,7 +93,8 @@ enum Command {
         #[command(flatten)]
         lease: LeaseArgs,
     },
-    /// Record every finger's telemetry for S seconds to a CSV file.
+    /// Record every finger's telemetry for S seconds to a CSV file, or, for a FILE.mcap, an MCAP
+    /// recording of telemetry, loop timing, status, events and the configuration (Foxglove reads it).
     Record {
         #[arg(long)]
         duration_s: f64,
@@ -269,7 +271,11 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
         }
         Command::Record { duration_s, out } => {
             duration("--duration-s", duration_s)?;
-            record(&hand, duration_s, &out)
+            if out.extension().is_some_and(|e| e == "mcap") {
+                mcap_record::record(&hand, duration_s, &out)
+            } else {
+                record(&hand, duration_s, &out)
+            }
         }
         Command::Monitor { rate_hz } => {
             positive("--rate-hz", rate_hz)?;
@@ -381,15 +387,15 @@ struct RecordRow<'a> {
 /// The telemetry samples received and, from the gaps in their cycle numbers, those lost: samples
 /// come every `decimation` cycles, the smallest gap seen.
 #[derive(Default)]
-struct CycleCount {
-    received: u64,
+pub(crate) struct CycleCount {
+    pub(crate) received: u64,
     first: Option<u64>,
     last: u64,
     stride: Option<u64>,
 }
 
 impl CycleCount {
-    fn saw(&mut self, cycle: u64) {
+    pub(crate) fn saw(&mut self, cycle: u64) {
         if self.first.is_some() && cycle > self.last {
             let gap = cycle - self.last;
             self.stride = Some(self.stride.map_or(gap, |s| s.min(gap)));
@@ -399,7 +405,7 @@ impl CycleCount {
         self.received += 1;
     }
 
-    fn lost(&self) -> u64 {
+    pub(crate) fn lost(&self) -> u64 {
         match (self.first, self.stride) {
             (Some(first), Some(stride)) => ((self.last - first) / stride + 1).saturating_sub(self.received),
             _ => 0,
@@ -445,7 +451,7 @@ fn monitor(hand: &Hand, rate_hz: f64) -> Result<(), ClientError> {
     }
 }
 
-fn mode_name(mode: u8) -> &'static str {
+pub(crate) fn mode_name(mode: u8) -> &'static str {
     match mode {
         softfinger_shared::mode::VENTED => "vented",
         softfinger_shared::mode::TRACKING => "tracking",
@@ -460,7 +466,7 @@ pub(crate) fn fingers(status: &Status) -> impl Iterator<Item = &softfinger_share
     status.finger.iter().take(usize::from(status.finger_count))
 }
 
-fn status_json(status: &Status) -> serde_json::Value {
+pub(crate) fn status_json(status: &Status) -> serde_json::Value {
     let fingers: Vec<serde_json::Value> = fingers(status)
         .map(|f| {
             serde_json::json!({
