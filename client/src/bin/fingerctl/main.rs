@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod calibrate_angle;
 mod mcap_record;
+mod monitor;
 use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
 
 #[derive(Parser)]
@@ -101,7 +102,7 @@ enum Command {
         #[arg(long)]
         out: std::path::PathBuf,
     },
-    /// A live view of every finger (Ctrl-C to leave).
+    /// A live dashboard of every finger (q to leave; v vents the selected finger, a every finger).
     Monitor {
         /// Refreshes per second.
         #[arg(long, default_value_t = 5.0)]
@@ -279,7 +280,7 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
         }
         Command::Monitor { rate_hz } => {
             positive("--rate-hz", rate_hz)?;
-            monitor(&hand, rate_hz)
+            monitor::run(hand, rate_hz)
         }
     }
 }
@@ -409,44 +410,6 @@ impl CycleCount {
         match (self.first, self.stride) {
             (Some(first), Some(stride)) => ((self.last - first) / stride + 1).saturating_sub(self.received),
             _ => 0,
-        }
-    }
-}
-
-fn monitor(hand: &Hand, rate_hz: f64) -> Result<(), ClientError> {
-    let (telemetry, names) = telemetry_and_names(hand)?;
-    loop {
-        std::thread::sleep(Duration::from_secs_f64(1.0 / rate_hz));
-        let mut latest = None;
-        while let Some(sample) = receive(&telemetry)? {
-            latest = Some(*sample);
-        }
-        let Some(sample) = latest else { continue };
-        print!("\x1b[2J\x1b[H");
-        println!(
-            "cycle {}  wake-up latency {:.0} µs  execution {:.0} µs  overruns {}",
-            sample.cycle,
-            sample.timing.wake_latency_ns as f64 / 1e3,
-            sample.timing.execution_ns as f64 / 1e3,
-            sample.timing.overruns
-        );
-        println!(
-            "{:<8} {:>9} {:>9} {:>9} {:>9} {:>4} {:>8} {:>6}",
-            "finger", "set°", "est°", "p_ref", "p_meas", "K1K2", "mode", "faults"
-        );
-        for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count)).enumerate() {
-            println!(
-                "{:<8} {:>9.2} {:>9.2} {:>9.1} {:>9.1} {:>3}{} {:>8} {:>6}",
-                names.get(i).map_or("?", String::as_str),
-                f.setpoint_deg,
-                f.theta_est_deg,
-                f.p_ref_kpa,
-                f.p_meas_kpa,
-                f.k1,
-                f.k2,
-                mode_name(f.mode),
-                f.faults
-            );
         }
     }
 }
