@@ -2,7 +2,8 @@
 # The Python client's tests against a real fingerd: builds fingerd, makes a venv (target/python-venv)
 # with iceoryx2 0.10.0, numpy, pytest, mypy and mcap from PyPI, installs the package from
 # client/python, checks its types (mypy --strict) and runs its pytest suite (which also reads a
-# `fingerctl record` MCAP file back with PyPI's mcap reader).
+# `fingerctl record` MCAP file back with PyPI's mcap reader, and speaks Foxglove's WebSocket
+# protocol to `fingerctl foxglove` on PyPI's websockets).
 # Usage: client/python/run-tests.sh [pytest arguments]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -17,7 +18,7 @@ if [ ! -x "$venv/bin/python" ]; then
   }
 fi
 pip=("$venv/bin/python" -m pip install -q --disable-pip-version-check)
-"${pip[@]}" iceoryx2==0.10.0 numpy pytest mypy mcap
+"${pip[@]}" iceoryx2==0.10.0 numpy pytest mypy mcap websockets
 "${pip[@]}" --force-reinstall --no-deps ./client/python
 cd client/python
 # iceoryx2 ships no type stubs: its calls are unchecked, everything of the package is.

@@ -6,6 +6,8 @@ use std::time::{Duration, Instant};
 use clap::{Parser, Subcommand};
 
 mod calibrate_angle;
+mod foxglove_bridge;
+mod json_messages;
 mod mcap_record;
 mod monitor;
 use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
@@ -101,6 +103,21 @@ enum Command {
         duration_s: f64,
         #[arg(long)]
         out: std::path::PathBuf,
+    },
+    /// Serve the hand live to Foxglove over its WebSocket protocol (open ws://HOST:PORT in
+    /// Foxglove, with docs/foxglove-layout.json).
+    Foxglove {
+        /// Address to listen on (0.0.0.0 to reach it from another machine).
+        #[arg(long, default_value = "127.0.0.1")]
+        host: String,
+        #[arg(long, default_value_t = 8765)]
+        port: u16,
+        /// Telemetry messages per second and finger.
+        #[arg(long, default_value_t = 200.0)]
+        rate_hz: f64,
+        /// Take commands that Foxglove publishes on /softfinger/command.
+        #[arg(long)]
+        allow_commands: bool,
     },
     /// A live dashboard of every finger (q to leave; v vents the selected finger, a every finger).
     Monitor {
@@ -277,6 +294,10 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             } else {
                 record(&hand, duration_s, &out)
             }
+        }
+        Command::Foxglove { host, port, rate_hz, allow_commands } => {
+            positive("--rate-hz", rate_hz)?;
+            foxglove_bridge::run(hand, &host, port, rate_hz, allow_commands)
         }
         Command::Monitor { rate_hz } => {
             positive("--rate-hz", rate_hz)?;

@@ -1,0 +1,167 @@
+//! `fingerctl foxglove`: a Foxglove WebSocket server (the `foxglove` crate) that shows the hand
+//! live: per finger its telemetry (decimated to `--rate-hz`), the loop's timing, the status and the
+//! daemon's events, as JSON with JSON schemas. With `--allow-commands`, Foxglove may publish
+//! commands on `/softfinger/command`; they are sent to the daemon like any client's (the same
+//! arbitration, priorities and leases), and each verdict comes back on `/softfinger/command_reply`.
+//! Without it the server does not offer client publishing, and any message is dropped.
+
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::time::Duration;
+
+use foxglove::websocket::{Capability, Client, ClientChannel, ServerListener};
+use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use serde_json::json;
+use softfinger_client::{ClientError, Hand, event, setpoint_kind};
+
+use crate::json_messages::{
+    EVENTS_TOPIC, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema, finger_topic,
+    loop_message, loop_schema, status_schema, wall_offset_ns,
+};
+use crate::{fingers, receive, status_json};
+
+/// Where Foxglove publishes commands, and where their verdicts go.
+pub const COMMAND_TOPIC: &str = "/softfinger/command";
+pub const COMMAND_REPLY_TOPIC: &str = "/softfinger/command_reply";
+
+/// A command as Foxglove publishes it (JSON): `{"finger": "index", "angle_deg": 30}`, or
+/// `"pressure_kpa"`, or `"vent": true`; `priority` (default 1) and `lease_ms` (default 0: hold).
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FoxgloveCommand {
+    finger: String,
+    angle_deg: Option<f64>,
+    pressure_kpa: Option<f64>,
+    #[serde(default)]
+    vent: bool,
+    #[serde(default = "default_priority")]
+    priority: u8,
+    #[serde(default)]
+    lease_ms: u32,
+}
+
+fn default_priority() -> u8 {
+    1
+}
+
+impl FoxgloveCommand {
+    /// (kind, value) for the daemon, or why the message is not a command.
+    fn kind(&self) -> Result<(u8, f64), String> {
+        match (self.angle_deg, self.pressure_kpa, self.vent) {
+            (Some(angle), None, false) => Ok((setpoint_kind::ANGLE, angle)),
+            (None, Some(pressure), false) => Ok((setpoint_kind::PRESSURE, pressure)),
+            (None, None, true) => Ok((setpoint_kind::VENT, 0.0)),
+            _ => Err("give exactly one of angle_deg, pressure_kpa or vent: true".into()),
+        }
+    }
+}
+
+/// Hands what Foxglove publishes to the thread that owns the iceoryx2 ports.
+struct Listener {
+    allow_commands: bool,
+    commands: std::sync::Mutex<Sender<Vec<u8>>>,
+}
+
+impl ServerListener for Listener {
+    fn on_message_data(&self, _client: Client, channel: &ClientChannel, payload: &[u8]) {
+        if self.allow_commands && channel.topic == COMMAND_TOPIC {
+            let _ = self.commands.lock().unwrap_or_else(|p| p.into_inner()).send(payload.to_vec());
+        }
+    }
+}
+
+fn json_channel(topic: &str, schema: &serde_json::Value) -> Result<Arc<RawChannel>, ClientError> {
+    let name = schema["title"].as_str().unwrap_or("softfinger").to_owned();
+    let data = serde_json::to_vec(schema).expect("a schema is JSON");
+    ChannelBuilder::new(topic)
+        .message_encoding("json")
+        .schema(Schema::new(name, "jsonschema", data))
+        .build_raw()
+        .map_err(|e| ClientError::Input(format!("the Foxglove channel {topic}: {e}")))
+}
+
+fn log(channel: &RawChannel, message: &impl serde::Serialize, wall_ns: u64) {
+    let data = serde_json::to_vec(message).expect("a message is JSON");
+    channel.log_with_meta(&data, PartialMetadata { log_time: Some(wall_ns) });
+}
+
+/// Serves the hand to Foxglove until the process is stopped.
+pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: bool) -> Result<(), ClientError> {
+    let (tx, commands): (Sender<Vec<u8>>, Receiver<Vec<u8>>) = channel();
+    let listener = Arc::new(Listener { allow_commands, commands: std::sync::Mutex::new(tx) });
+    let mut server = WebSocketServer::new().name("softfinger").bind(host, port).listener(listener);
+    if allow_commands {
+        server = server.capabilities([Capability::ClientPublish]).supported_encodings(["json"]);
+    }
+    let server = server
+        .start_blocking()
+        .map_err(|e| ClientError::Input(format!("the Foxglove server on {host}:{port}: {e}")))?;
+    let status = hand.status(Duration::from_secs(1))?;
+    let names: Vec<String> = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
+    let finger_channels: Vec<Arc<RawChannel>> =
+        names.iter().map(|n| json_channel(&finger_topic(n), &finger_schema())).collect::<Result<_, _>>()?;
+    let loop_channel = json_channel(LOOP_TOPIC, &loop_schema())?;
+    let status_channel = json_channel(STATUS_TOPIC, &status_schema())?;
+    let event_channel = json_channel(EVENTS_TOPIC, &event_schema())?;
+    let reply_channel = json_channel(
+        COMMAND_REPLY_TOPIC,
+        &json!({ "title": "softfinger.CommandReply", "type": "object", "properties": {
+            "command": { "type": "string" }, "accepted": { "type": "boolean" }, "reason": { "type": "string" },
+        }}),
+    )?;
+    eprintln!(
+        "fingerctl: Foxglove WebSocket server on ws://{host}:{} ({} Hz per finger, commands {})",
+        server.port(),
+        rate_hz,
+        if allow_commands { "allowed" } else { "refused" }
+    );
+    let telemetry = hand.telemetry()?;
+    let events = hand.events()?;
+    let offset_ns = wall_offset_ns();
+    let wall = |t_ns: u64| (i128::from(t_ns) + offset_ns).max(0) as u64;
+    let decimation_ns = (1e9 / rate_hz) as u64;
+    let (mut t0, mut last_sent_ns, mut last_status_cycles) = (None, 0u64, 0u64);
+    loop {
+        while let Some(sample) = receive(&telemetry)? {
+            let t0 = *t0.get_or_insert(sample.t_ns);
+            if sample.t_ns < last_sent_ns + decimation_ns {
+                continue;
+            }
+            last_sent_ns = sample.t_ns;
+            for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count).min(names.len())).enumerate() {
+                log(&finger_channels[i], &finger_message(&sample, f, t0), wall(sample.t_ns));
+            }
+            log(&loop_channel, &loop_message(&sample), wall(sample.t_ns));
+        }
+        if let Ok(status) = hand.status(Duration::ZERO)
+            && status.cycles != last_status_cycles
+        {
+            last_status_cycles = status.cycles;
+            log(&status_channel, &status_json(&status), wall(softfinger_client::monotonic_ns()));
+        }
+        for id in events.wait(Duration::from_millis(2))? {
+            if id != event::REPLIED {
+                log(
+                    &event_channel,
+                    &json!({ "id": id, "name": event_name(id) }),
+                    wall(softfinger_client::monotonic_ns()),
+                );
+            }
+        }
+        while let Ok(payload) = commands.try_recv() {
+            let text = String::from_utf8_lossy(&payload).into_owned();
+            let verdict = serde_json::from_str::<FoxgloveCommand>(&text).map_err(|e| e.to_string()).and_then(|c| {
+                let (kind, value) = c.kind()?;
+                hand.command(&c.finger, kind, value, c.priority, c.lease_ms).map_err(|e| e.to_string())
+            });
+            if verdict.as_ref().is_err_and(|e| e.contains("restarted")) {
+                // The daemon restarted: commands go to the new one from now on.
+                let instance = hand.instance().to_owned();
+                hand = Hand::connect(&instance)?;
+            }
+            let reply =
+                json!({ "command": text, "accepted": verdict.is_ok(), "reason": verdict.err().unwrap_or_default() });
+            log(&reply_channel, &reply, wall(softfinger_client::monotonic_ns()));
+        }
+    }
+}
