@@ -358,8 +358,9 @@ impl Monitor {
 /// Runs the dashboard on the terminal until `q`.
 pub fn run(hand: Hand, rate_hz: f64) -> Result<(), ClientError> {
     let mut monitor = Monitor::new(hand)?;
-    let mut terminal =
-        ratatui::try_init().map_err(|e| ClientError::io(std::path::Path::new("the terminal"))(Box::new(e)))?;
+    let mut terminal = ratatui::try_init().map_err(|e| {
+        ClientError::Input(format!("monitor needs a terminal ({e}); in scripts use `fingerctl status` or `record`"))
+    })?;
     let period = Duration::from_secs_f64(1.0 / rate_hz);
     let result = (|| -> std::io::Result<()> {
         loop {
