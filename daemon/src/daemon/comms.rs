@@ -31,6 +31,9 @@ use crate::rt::thread::StatsOutput;
 pub const MAX_CLIENTS: usize = 32;
 /// Most telemetry and status subscribers.
 pub const MAX_SUBSCRIBERS: usize = 16;
+/// Most clients that may ask for the configuration at once (recorders); each slot holds a 64 KiB
+/// response in shared memory.
+pub const MAX_CONFIG_CLIENTS: usize = 4;
 /// Most processes (iceoryx2 nodes) that may open one service at once.
 pub const MAX_NODES: usize = 64;
 /// Most commands of one client the daemon buffers before it answers them; a client that sends more
@@ -115,11 +118,12 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
     let config_service = node
         .service_builder(&name(service::CONFIG)?)
         .request_response::<ConfigRequest, ConfigText>()
-        .max_clients(MAX_CLIENTS)
+        .max_clients(MAX_CONFIG_CLIENTS)
         .max_servers(1)
         .max_nodes(MAX_NODES)
-        .max_active_requests_per_client(2)
+        .max_active_requests_per_client(1)
         .max_response_buffer_size(1)
+        .max_borrowed_responses_per_pending_response(1)
         .open_or_create()
         .map_err(fail(service::CONFIG, instance))?;
     let legacy_service = node
@@ -183,6 +187,7 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
         command_ready: ready_service.listener_builder().create().map_err(fail(service::COMMAND_READY, instance))?,
         config: config_service
             .server_builder()
+            .max_loaned_responses_per_request(1)
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(fail(service::CONFIG, instance))?,
