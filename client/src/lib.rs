@@ -89,6 +89,9 @@ fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
 pub struct Hand {
     node: Node<ipc::Service>,
     status: Subscriber<ipc::Service, Status, ()>,
+    /// The daemon's events, as wake-ups: a new status, a verdict. Every wait of this connection
+    /// sleeps on it and looks again at what it waits for.
+    wake: iceoryx2::port::listener::Listener<ipc::Service>,
     /// Made at the first command: a monitor that only reads takes no command slot.
     commands: Option<CommandPorts>,
     client_id: u64,
@@ -106,12 +109,10 @@ const MAX_OUTSTANDING: usize = 8;
 /// Most verdicts kept that nobody has asked for yet.
 const MAX_UNCLAIMED: usize = 64;
 
-/// The request-response client, the notifier that wakes the daemon, and the listener on which the
-/// daemon says it answered.
+/// The request-response client and the notifier that wakes the daemon.
 struct CommandPorts {
     client: iceoryx2::port::client::Client<ipc::Service, Setpoint, (), SetpointReply, ()>,
     ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    replied: iceoryx2::port::listener::Listener<ipc::Service>,
     /// Commands sent and not yet answered, oldest first, with their sequence numbers.
     pending: std::collections::VecDeque<(u64, PendingReply)>,
     /// Verdicts received and not yet claimed.
@@ -136,11 +137,9 @@ impl CommandPorts {
             .notifier_builder()
             .create()
             .map_err(ipc("command notifier"))?;
-        let replied = events_listener(node, instance)?;
         Ok(Self {
             client,
             ready,
-            replied,
             pending: std::collections::VecDeque::with_capacity(MAX_OUTSTANDING),
             answered: std::collections::VecDeque::with_capacity(MAX_UNCLAIMED),
         })
@@ -213,9 +212,18 @@ impl Hand {
             .subscriber_builder()
             .create()
             .map_err(ipc("status subscriber"))?;
+        let wake = events_listener(&node, instance)?;
         let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
-        let mut hand =
-            Self { node, status, commands: None, client_id, sequence: 0, epoch: 0, instance: instance.to_owned() };
+        let mut hand = Self {
+            node,
+            status,
+            wake,
+            commands: None,
+            client_id,
+            sequence: 0,
+            epoch: 0,
+            instance: instance.to_owned(),
+        };
         hand.epoch = hand.wait_alive(Duration::from_millis(800))?;
         tracing::debug!(instance, client_id = format_args!("{:#x}", hand.client_id), epoch = hand.epoch, "connected");
         Ok(hand)
@@ -235,8 +243,7 @@ impl Hand {
                     Some(_) => {}
                 }
             }
-            // The status comes every 100 ms and raises no event: connecting polls it.
-            std::thread::sleep(Duration::from_millis(5));
+            self.sleep_until_woken(deadline)?;
         }
         if softfinger_shared::live_daemons(self.node.config()) > 0 {
             return Err(ClientError::NotResponding { instance: self.instance.clone() });
@@ -290,7 +297,7 @@ impl Hand {
             if Instant::now() >= deadline {
                 return Err(ClientError::Timeout(format!("the status of instance {:?}", self.instance)));
             }
-            std::thread::sleep(Duration::from_millis(5));
+            self.sleep_until_woken(deadline)?;
         }
     }
 
@@ -310,7 +317,6 @@ impl Hand {
             .client_builder()
             .create()
             .map_err(ipc("config client"))?;
-        let replied = events_listener(&self.node, &self.instance)?;
         let request = softfinger_shared::ConfigRequest { version: PROTOCOL_VERSION, _reserved: [0; 6] };
         let pending = client.send_copy(request).map_err(ipc("asking for the configuration"))?;
         let deadline = Instant::now() + timeout;
@@ -322,7 +328,7 @@ impl Hand {
             if left.is_zero() {
                 return Err(ClientError::Timeout(format!("the configuration of instance {:?}", self.instance)));
             }
-            replied.timed_wait(|_| {}, left).map_err(ipc("waiting for the configuration"))?;
+            self.sleep_until_woken(deadline)?;
         }
     }
 
@@ -376,19 +382,27 @@ impl Hand {
     /// that it answered.
     pub fn verdict(&mut self, sequence: u64, timeout: Duration) -> Result<(), ClientError> {
         let deadline = Instant::now() + timeout;
-        let instance = self.instance.clone();
-        let ports = self.command_ports()?;
+        self.command_ports()?;
         loop {
+            let ports = self.commands.as_mut().expect("opened above");
             ports.collect()?;
             if let Some(reply) = ports.take(sequence) {
-                return outcome(&reply, &instance);
+                return outcome(&reply, &self.instance);
             }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
+            if Instant::now() >= deadline {
                 return Err(ClientError::Timeout(format!("fingerd's verdict on command {sequence}")));
             }
-            ports.replied.timed_wait(|_| {}, left).map_err(ipc("waiting for a verdict"))?;
+            self.sleep_until_woken(deadline)?;
         }
+    }
+
+    /// Sleeps until the daemon raises an event (a status, a verdict, …) or `deadline` passes.
+    fn sleep_until_woken(&self, deadline: Instant) -> Result<(), ClientError> {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if !left.is_zero() {
+            self.wake.timed_wait(|_| {}, left).map_err(ipc("waiting for the daemon"))?;
+        }
+        Ok(())
     }
 
     /// Sends a command (`value` as for `send`) and waits for its verdict.

@@ -403,6 +403,8 @@ pub mod event {
     pub const STARTED: usize = 4;
     /// The daemon answered commands: a client waiting for a verdict looks at its pending ones.
     pub const REPLIED: usize = 5;
+    /// The daemon published a status (every 100 ms): a client waiting for one reads it.
+    pub const STATUS_PUBLISHED: usize = 6;
 }
 
 /// Service names (each instance has its own iceoryx2 prefix, see `iceoryx_config`).

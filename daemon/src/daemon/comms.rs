@@ -558,4 +558,5 @@ fn publish_status(ports: &Ports, hand: &mut Hand<'_>, seen: &Seen, now: u64, cou
     if ports.status.send_copy(status).is_err() {
         counters.send_errors += 1;
     }
+    notify(ports, event::STATUS_PUBLISHED, counters);
 }

@@ -64,6 +64,7 @@ class Event(enum.IntEnum):
     SHUTDOWN = 3
     STARTED = 4
     REPLIED = 5
+    STATUS_PUBLISHED = 6
 
 
 FAULT_NAMES = {
@@ -204,9 +205,16 @@ class Hand:
         except iox2.PublishSubscribeOpenError as e:
             raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
         self._status_subscriber = self._status.subscriber_builder().create()
+        try:
+            events = _service(self._node, "events").event().open()
+        except iox2.EventOpenError as e:
+            raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
+        # Every wait of this connection sleeps on the daemon's events (a status, a verdict) and
+        # looks again at what it waits for.
+        self._wake = events.listener_builder().create()
         self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
         self._sequence = 0
-        self._command_ports: Optional[tuple[Any, Any, Any]] = None
+        self._command_ports: Optional[tuple[Any, Any]] = None
         self._pending: deque[tuple[int, Any]] = deque()
         self._answered: deque[wire.SetpointReply] = deque(maxlen=64)
         first = self._wait_alive(timeout_s)
@@ -240,7 +248,7 @@ class Hand:
                     first_cycles = status.cycles
                 elif status.cycles > first_cycles:
                     return status
-            time.sleep(0.005)
+            self._sleep_until_woken(deadline)
         if self._live_daemon():
             raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
         raise NoDaemon(f"no fingerd is running on instance {self.instance!r}")
@@ -285,7 +293,14 @@ class Hand:
                 )
             if time.monotonic() >= deadline:
                 raise Timeout(f"no status from instance {self.instance!r}")
-            time.sleep(0.005)
+            self._sleep_until_woken(deadline)
+
+    def _sleep_until_woken(self, deadline: float) -> None:
+        """Sleeps until the daemon raises an event or `deadline` (time.monotonic) passes."""
+        left = deadline - time.monotonic()
+        if left > 0:
+            # Never a zero timeout: iceoryx2 would wait for ever on it.
+            self._wake.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
 
     def daemon_restarted(self) -> bool:
         """True if the daemon now running is another run than this connection's."""
@@ -295,7 +310,6 @@ class Hand:
         """The configuration the daemon runs with, every default written out, as TOML."""
         service = _service(self._node, "config").request_response(wire.ConfigRequest, wire.ConfigText).open()
         client = service.client_builder().create()
-        events = _service(self._node, "events").event().open().listener_builder().create()
         pending = client.send_copy(wire.ConfigRequest(version=wire.PROTOCOL_VERSION))
         deadline = time.monotonic() + timeout_s
         while True:
@@ -304,10 +318,9 @@ class Hand:
                 text = _copy(response.payload(), wire.ConfigText)
                 response.delete()
                 return bytes(text.text[: text.len]).decode("utf-8", "replace")
-            left = deadline - time.monotonic()
-            if left <= 0:
+            if time.monotonic() >= deadline:
                 raise Timeout(f"no configuration from instance {self.instance!r}")
-            events.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
+            self._sleep_until_woken(deadline)
 
     def index(self, finger: str) -> int:
         """The position of `finger` in telemetry and status."""
@@ -318,28 +331,23 @@ class Hand:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def _ports(self) -> tuple[Any, Any, Any]:
+    def _ports(self) -> tuple[Any, Any]:
         if self._command_ports is None:
             try:
                 command = (
                     _service(self._node, "command").request_response(wire.Setpoint, wire.SetpointReply).open()
                 )
                 ready = _service(self._node, "command_ready").event().open()
-                events = _service(self._node, "events").event().open()
             except (iox2.RequestResponseOpenError, iox2.EventOpenError) as e:
                 raise NoDaemon(f"no fingerd is running on instance {self.instance!r} ({e})") from e
-            self._command_ports = (
-                command.client_builder().create(),
-                ready.notifier_builder().create(),
-                events.listener_builder().create(),
-            )
+            self._command_ports = (command.client_builder().create(), ready.notifier_builder().create())
         return self._command_ports
 
     def send(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> int:
         """Sends a command without waiting for its verdict; returns its sequence number."""
         if not (0 < len(finger) <= wire.NAME_LEN and all(c.isascii() and (c.isalnum() or c in "_-") for c in finger)):
             raise ValueError(f"{finger!r} is not a finger name (1 to 16 ASCII letters, digits, '_' or '-')")
-        client, ready, _ = self._ports()
+        client, ready = self._ports()
         self._collect()
         self._sequence += 1
         setpoint = wire.Setpoint(
@@ -384,7 +392,7 @@ class Hand:
     def verdict(self, sequence: int, timeout_s: float = 1.0) -> None:
         """Waits for the verdict on command `sequence` (on the daemon's `replied` event); raises
         `Refused` or `DaemonRestarted` if it is not an acceptance."""
-        _, _, events = self._ports()
+        self._ports()
         deadline = time.monotonic() + timeout_s
         while True:
             self._collect()
@@ -392,10 +400,9 @@ class Hand:
                 if reply.sequence == sequence:
                     self._answered.remove(reply)
                     return self._outcome(reply)
-            left = deadline - time.monotonic()
-            if left <= 0:
+            if time.monotonic() >= deadline:
                 raise Timeout(f"no verdict from fingerd on command {sequence}")
-            events.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
+            self._sleep_until_woken(deadline)
 
     def refusals(self) -> None:
         """Raises the first refusal among the verdicts that have arrived, if any."""

@@ -140,7 +140,7 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
             log(&status_channel, &status_json(&status), wall(softfinger_client::monotonic_ns()));
         }
         for id in events.wait(Duration::from_millis(2))? {
-            if id != event::REPLIED {
+            if id != event::REPLIED && id != event::STATUS_PUBLISHED {
                 log(
                     &event_channel,
                     &json!({ "id": id, "name": event_name(id) }),

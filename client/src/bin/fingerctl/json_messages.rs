@@ -80,6 +80,7 @@ pub fn event_name(id: usize) -> &'static str {
         event::SHUTDOWN => "shutting down",
         event::STARTED => "daemon started",
         event::REPLIED => "replied",
+        event::STATUS_PUBLISHED => "status published",
         _ => "unknown",
     }
 }

@@ -121,7 +121,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
             break;
         }
         for id in events.wait(left)? {
-            if id != event::REPLIED {
+            if id != event::REPLIED && id != event::STATUS_PUBLISHED {
                 rec.write(
                     event_channel,
                     softfinger_client::monotonic_ns(),
