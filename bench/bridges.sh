@@ -9,25 +9,17 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration=${1:-30}
-out=bench/out
-mkdir -p "$out"
-cargo build --release -q -p softfinger-daemon --bin fingerd
-cargo build --release -q -p softfinger-client --bin fingerctl --example loop_figures
-venv=target/python-venv
-[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/python" -m pip install -q --disable-pip-version-check websockets
-command -v tmux >/dev/null || { apt-get update -qq; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq tmux >/dev/null; }
+source bench/common.sh
+bench_python websockets
+bench_apt tmux tmux
 
 instance="br$$"
 ctl=(./target/release/fingerctl --instance "$instance")
 bridge=(taskset -c 1 ./target/release/fingerctl --instance "$instance")
-sed 's/^\[loop\]$/[loop]\ncpu = 0/' config/sim.toml > "$out/bench.toml"
-./target/release/fingerd run --config "$out/bench.toml" --instance "$instance" 2> "$out/bridges-fingerd.log" &
-daemon=$!
+bench_fingerd "$instance" "$out/bridges-fingerd.log"
 pids=()
 cleanup() { kill "${pids[@]}" 2>/dev/null || true; tmux kill-session -t "$instance" 2>/dev/null || true; kill -TERM $daemon 2>/dev/null || true; }
 trap cleanup EXIT
-for _ in $(seq 100); do "${ctl[@]}" status >/dev/null 2>&1 && break; sleep 0.1; done
 "${ctl[@]}" set index 30
 
 cpu_s() { awk '{ print ($14 + $15) / 100 }' "/proc/$1/stat"; }

@@ -11,22 +11,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration=${1:-60}
-out=bench/out
-mkdir -p "$out"
-cargo build --release -q -p softfinger-daemon --bin fingerd
-cargo build --release -q -p softfinger-client --bin fingerctl --example loop_figures
-command -v cyclictest >/dev/null || { apt-get update -qq; DEBIAN_FRONTEND=noninteractive apt-get install -y -qq rt-tests >/dev/null; }
-venv=target/python-venv
-[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/python" -m pip install -q --disable-pip-version-check iceoryx2==0.10.0 numpy matplotlib
+source bench/common.sh
+bench_apt cyclictest rt-tests
+bench_python iceoryx2==0.10.0 numpy matplotlib
 "$venv/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps ./client/python
 
 instance="lat$$"
-sed 's/^\[loop\]$/[loop]\ncpu = 0/' config/sim.toml > "$out/bench.toml"
-./target/release/fingerd run --config "$out/bench.toml" --instance "$instance" 2> "$out/fingerd.log" &
-daemon=$!
+bench_fingerd "$instance" "$out/fingerd.log"
 trap 'kill -TERM $daemon 2>/dev/null || true' EXIT
-for _ in $(seq 100); do ./target/release/fingerctl --instance "$instance" status >/dev/null 2>&1 && break; sleep 0.1; done
 
 loops=$((duration * 5000))
 cyclictest -q -m -p 80 -i 200 -a 1 -l "$loops" -h 2000 > "$out/cyclictest.txt" &

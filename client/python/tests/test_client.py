@@ -17,7 +17,7 @@ from typing import Callable, Iterator
 import pytest
 
 import softfinger
-from softfinger import Event, Kind, Mode, Reason
+from softfinger import Event, Mode, Reason
 
 REPO = Path(__file__).resolve().parents[3]
 FINGERD = Path(os.environ.get("SOFTFINGER_FINGERD", REPO / "target" / "debug" / "fingerd"))
@@ -205,4 +205,3 @@ def test_no_daemon_is_named(daemon: Daemon) -> None:
         softfinger.connect(f"{daemon.instance}x")
     with pytest.raises(ValueError):
         softfinger.connect("a/b")
-    assert Kind.PRESSURE == 4

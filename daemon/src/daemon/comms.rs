@@ -356,26 +356,41 @@ fn notify(ports: &Ports, id: usize, counters: &mut CommsCounters) {
 /// Judges every command waiting on the server, answers each on its own request, hands the loop the
 /// accepted ones, and tells waiting clients that verdicts are there.
 fn answer_commands(ports: &Ports, hand: &mut Hand<'_>, now: u64, counters: &mut CommsCounters) {
-    let mut answered = false;
-    loop {
-        match ports.commands.receive() {
-            Ok(Some(request)) => {
-                let setpoint = *request.payload();
-                let reply = judge(hand, &setpoint, now);
-                if request.send_copy(reply).is_err() {
-                    counters.send_errors += 1;
-                }
-                answered = true;
+    let answered = drain(
+        || ports.commands.receive(),
+        |request, counters| {
+            let reply = judge(hand, request.payload(), now);
+            if request.send_copy(reply).is_err() {
+                counters.send_errors += 1;
             }
-            Ok(None) => break,
+        },
+        counters,
+    );
+    if answered > 0 {
+        notify(ports, event::REPLIED, counters);
+    }
+}
+
+/// Hands `each` everything `receive` has waiting; a receive error is counted and ends the pass.
+/// Returns how many were handed.
+fn drain<T, E>(
+    mut receive: impl FnMut() -> Result<Option<T>, E>,
+    mut each: impl FnMut(T, &mut CommsCounters),
+    counters: &mut CommsCounters,
+) -> usize {
+    let mut taken = 0;
+    loop {
+        match receive() {
+            Ok(Some(item)) => {
+                each(item, counters);
+                taken += 1;
+            }
+            Ok(None) => return taken,
             Err(_) => {
                 counters.receive_errors += 1;
-                break;
+                return taken;
             }
         }
-    }
-    if answered {
-        notify(ports, event::REPLIED, counters);
     }
 }
 
@@ -420,60 +435,46 @@ fn reply(
 
 /// Sends the configuration text to every client that asked for it.
 fn answer_config_requests(ports: &Ports, config_toml: &str, counters: &mut CommsCounters) {
-    let mut answered = false;
-    loop {
-        match ports.config.receive() {
-            Ok(Some(request)) => {
-                let mut len = config_toml.len().min(CONFIG_TEXT_LEN);
-                while !config_toml.is_char_boundary(len) {
-                    len -= 1;
-                }
-                let sent = request.loan_uninit().map(|response| {
-                    let response = response.write_payload(ConfigText {
-                        version: PROTOCOL_VERSION,
-                        truncated: u8::from(len < config_toml.len()),
-                        _reserved: 0,
-                        len: len as u32,
-                        text: text_field::<CONFIG_TEXT_LEN>(config_toml),
-                    });
-                    response.send()
+    let answered = drain(
+        || ports.config.receive(),
+        |request, counters| {
+            let mut len = config_toml.len().min(CONFIG_TEXT_LEN);
+            while !config_toml.is_char_boundary(len) {
+                len -= 1;
+            }
+            let sent = request.loan_uninit().map(|response| {
+                let response = response.write_payload(ConfigText {
+                    version: PROTOCOL_VERSION,
+                    truncated: u8::from(len < config_toml.len()),
+                    _reserved: 0,
+                    len: len as u32,
+                    text: text_field::<CONFIG_TEXT_LEN>(config_toml),
                 });
-                if !matches!(sent, Ok(Ok(()))) {
-                    counters.send_errors += 1;
-                }
-                answered = true;
+                response.send()
+            });
+            if !matches!(sent, Ok(Ok(()))) {
+                counters.send_errors += 1;
             }
-            Ok(None) => break,
-            Err(_) => {
-                counters.receive_errors += 1;
-                break;
-            }
-        }
-    }
-    if answered {
+        },
+        counters,
+    );
+    if answered > 0 {
         notify(ports, event::REPLIED, counters);
     }
 }
 
 /// Answers every protocol-1 setpoint with a refusal that says where commands go now.
 fn refuse_legacy_setpoints(ports: &Ports, epoch: u32, counters: &mut CommsCounters) {
-    loop {
-        match ports.legacy_setpoints.receive() {
-            Ok(Some(sample)) => {
-                let old = *sample;
-                let refused =
-                    reply(old.client_id, old.sequence, old.finger, (0, refusal::WRONG_VERSION, RETIRED), epoch);
-                if ports.legacy_replies.send_copy(refused).is_err() {
-                    counters.send_errors += 1;
-                }
+    drain(
+        || ports.legacy_setpoints.receive(),
+        |old, counters| {
+            let refused = reply(old.client_id, old.sequence, old.finger, (0, refusal::WRONG_VERSION, RETIRED), epoch);
+            if ports.legacy_replies.send_copy(refused).is_err() {
+                counters.send_errors += 1;
             }
-            Ok(None) => break,
-            Err(_) => {
-                counters.receive_errors += 1;
-                break;
-            }
-        }
-    }
+        },
+        counters,
+    );
 }
 
 /// Publishes the loop's telemetry and raises a fault event for every fault newly latched.
