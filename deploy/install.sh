@@ -20,6 +20,14 @@ install -d -m 0755 /etc/softfinger
 install -m 0755 target/release/fingerd target/release/fingerctl /usr/local/bin/
 /usr/local/bin/fingerd check-config /etc/softfinger/hand.toml
 install -m 0644 deploy/fingerd.service /etc/systemd/system/fingerd.service
+# The Zenoh bridge, if it was built (cargo build --release -p softfinger-zenoh): installed, not
+# enabled, since it opens a network port (docs/zenoh.md).
+if [ -x target/release/softfinger-zenoh ]; then
+  install -m 0755 target/release/softfinger-zenoh /usr/local/bin/
+  [ -e /etc/softfinger/zenoh.toml ] || install -m 0644 config/zenoh.toml /etc/softfinger/zenoh.toml
+  /usr/local/bin/softfinger-zenoh --config /etc/softfinger/zenoh.toml --print-zenoh-config >/dev/null
+  install -m 0644 deploy/softfinger-zenoh.service /etc/systemd/system/softfinger-zenoh.service
+fi
 systemctl daemon-reload
 systemctl enable fingerd.service
 echo "installed; start with: systemctl start fingerd; watch with: journalctl -u fingerd -f"

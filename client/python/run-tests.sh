@@ -2,14 +2,19 @@
 # The Python client's tests against a real fingerd: builds fingerd, makes a venv (target/python-venv)
 # with iceoryx2 0.10.0, numpy, pytest, mypy and mcap from PyPI, installs the package from
 # client/python, checks its types (mypy --strict) and runs its pytest suite (which also reads a
-# `fingerctl record` MCAP file back with PyPI's mcap reader, and speaks Foxglove's WebSocket
-# protocol to `fingerctl foxglove` on PyPI's websockets).
+# `fingerctl record` MCAP file back with PyPI's mcap reader, speaks Foxglove's WebSocket
+# protocol to `fingerctl foxglove` on PyPI's websockets, and reaches the hand through
+# `softfinger-zenoh` from sessions of PyPI's eclipse-zenoh).
 # Usage: client/python/run-tests.sh [pytest arguments]
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 # The test profile (optimised), as `cargo test` builds them: fingerctl's MCAP recording keeps up
 # with the loop's 5 kHz.
 cargo build -q --profile test -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl
+# The Zenoh bridge unoptimised: zenoh takes 8 minutes to build optimised here, 2.5 unoptimised.
+cargo build -q -p softfinger-zenoh
+# openssl makes the certificates of the Zenoh bridge's TLS test.
+command -v openssl >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openssl >/dev/null; }
 venv=target/python-venv
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv" 2>/dev/null || {
@@ -18,10 +23,10 @@ if [ ! -x "$venv/bin/python" ]; then
   }
 fi
 pip=("$venv/bin/python" -m pip install -q --disable-pip-version-check)
-"${pip[@]}" iceoryx2==0.10.0 numpy pytest mypy mcap websockets
+"${pip[@]}" iceoryx2==0.10.0 numpy pytest mypy mcap websockets eclipse-zenoh==1.10.2 rosbags
 "${pip[@]}" --force-reinstall --no-deps ./client/python
 cd client/python
 # iceoryx2 ships no type stubs: its calls are unchecked, everything of the package is.
-"$OLDPWD/$venv/bin/python" -m mypy --strict --ignore-missing-imports --no-error-summary src
+"$OLDPWD/$venv/bin/python" -m mypy --strict --ignore-missing-imports --no-error-summary src examples
 SOFTFINGER_FINGERD="$OLDPWD/target/debug/fingerd" SOFTFINGER_FINGERCTL="$OLDPWD/target/debug/fingerctl" \
   "$OLDPWD/$venv/bin/python" -m pytest -q -p no:cacheprovider tests "$@"

@@ -1,6 +1,8 @@
 //! The client library of fingerd: connect to a hand by instance, send setpoints and read the
 //! daemon's verdict, read the status and the telemetry.
 
+pub mod json;
+
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::subscriber::Subscriber;
@@ -448,6 +450,13 @@ impl Events {
     pub fn wait(&self, timeout: Duration) -> Result<Vec<usize>, ClientError> {
         let mut ids = Vec::new();
         self.listener.timed_wait(|activation| ids.push(activation.id.as_value()), timeout).map_err(ipc("events"))?;
+        Ok(ids)
+    }
+
+    /// The events that have arrived, without waiting.
+    pub fn try_wait(&self) -> Result<Vec<usize>, ClientError> {
+        let mut ids = Vec::new();
+        self.listener.try_wait(|activation| ids.push(activation.id.as_value())).map_err(ipc("events"))?;
         Ok(ids)
     }
 }

@@ -28,7 +28,7 @@ pub fn run(
     priority: u8,
 ) -> Result<(), ClientError> {
     let status = hand.status(Duration::from_secs(1))?;
-    let fingers = crate::fingers(&status).collect::<Vec<_>>();
+    let fingers = softfinger_client::json::fingers(&status).collect::<Vec<_>>();
     let Some(index) = fingers.iter().position(|f| f.name.as_str() == finger) else {
         let names: Vec<&str> = fingers.iter().map(|f| f.name.as_str()).collect();
         return Err(ClientError::Input(format!("no finger {finger:?}; the hand has {names:?}")));

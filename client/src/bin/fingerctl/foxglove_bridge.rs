@@ -12,49 +12,18 @@ use std::time::Duration;
 use foxglove::websocket::{Capability, Client, ClientChannel, ServerListener};
 use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use serde_json::json;
-use softfinger_client::{ClientError, Hand, event, setpoint_kind};
+use softfinger_client::{ClientError, Hand, event};
 
-use crate::json_messages::{
-    EVENTS_TOPIC, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema, finger_topic,
-    loop_message, loop_schema, status_schema, wall_offset_ns,
+use crate::receive;
+use softfinger_client::json::{
+    EVENTS_TOPIC, JsonCommand, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema,
+    finger_topic, loop_message, loop_schema, status_schema, wall_offset_ns,
 };
-use crate::{fingers, receive, status_json};
+use softfinger_client::json::{fingers, status_json};
 
 /// Where Foxglove publishes commands, and where their verdicts go.
 pub const COMMAND_TOPIC: &str = "/softfinger/command";
 pub const COMMAND_REPLY_TOPIC: &str = "/softfinger/command_reply";
-
-/// A command as Foxglove publishes it (JSON): `{"finger": "index", "angle_deg": 30}`, or
-/// `"pressure_kpa"`, or `"vent": true`; `priority` (default 1) and `lease_ms` (default 0: hold).
-#[derive(Debug, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FoxgloveCommand {
-    finger: String,
-    angle_deg: Option<f64>,
-    pressure_kpa: Option<f64>,
-    #[serde(default)]
-    vent: bool,
-    #[serde(default = "default_priority")]
-    priority: u8,
-    #[serde(default)]
-    lease_ms: u32,
-}
-
-fn default_priority() -> u8 {
-    1
-}
-
-impl FoxgloveCommand {
-    /// (kind, value) for the daemon, or why the message is not a command.
-    fn kind(&self) -> Result<(u8, f64), String> {
-        match (self.angle_deg, self.pressure_kpa, self.vent) {
-            (Some(angle), None, false) => Ok((setpoint_kind::ANGLE, angle)),
-            (None, Some(pressure), false) => Ok((setpoint_kind::PRESSURE, pressure)),
-            (None, None, true) => Ok((setpoint_kind::VENT, 0.0)),
-            _ => Err("give exactly one of angle_deg, pressure_kpa or vent: true".into()),
-        }
-    }
-}
 
 /// Hands what Foxglove publishes to the thread that owns the iceoryx2 ports.
 struct Listener {
@@ -150,9 +119,10 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
         }
         while let Ok(payload) = commands.try_recv() {
             let text = String::from_utf8_lossy(&payload).into_owned();
-            let verdict = serde_json::from_str::<FoxgloveCommand>(&text).map_err(|e| e.to_string()).and_then(|c| {
-                let (kind, value) = c.kind()?;
-                hand.command(&c.finger, kind, value, c.priority, c.lease_ms).map_err(|e| e.to_string())
+            let verdict = serde_json::from_str::<JsonCommand>(&text).map_err(|e| e.to_string()).and_then(|c| {
+                let finger = c.finger.as_deref().ok_or("name the finger: \"finger\": \"index\"")?;
+                let (kind, value) = c.kind().map_err(|e| e.to_string())?;
+                hand.command(finger, kind, value, c.priority, c.lease_ms).map_err(|e| e.to_string())
             });
             if verdict.as_ref().is_err_and(|e| e.contains("restarted")) {
                 // The daemon restarted: commands go to the new one from now on.

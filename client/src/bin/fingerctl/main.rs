@@ -7,9 +7,9 @@ use clap::{Parser, Subcommand};
 
 mod calibrate_angle;
 mod foxglove_bridge;
-mod json_messages;
 mod mcap_record;
 mod monitor;
+use softfinger_client::json::{fingers, mode_name, status_json};
 use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
 
 #[derive(Parser)]
@@ -433,55 +433,6 @@ impl CycleCount {
             _ => 0,
         }
     }
-}
-
-pub(crate) fn mode_name(mode: u8) -> &'static str {
-    match mode {
-        softfinger_shared::mode::VENTED => "vented",
-        softfinger_shared::mode::TRACKING => "tracking",
-        softfinger_shared::mode::FAULTED => "faulted",
-        softfinger_shared::mode::HOLDING => "holding",
-        softfinger_shared::mode::TRACKING_PRESSURE => "pressure",
-        _ => "unknown",
-    }
-}
-
-pub(crate) fn fingers(status: &Status) -> impl Iterator<Item = &softfinger_shared::FingerStatus> {
-    status.finger.iter().take(usize::from(status.finger_count))
-}
-
-pub(crate) fn status_json(status: &Status) -> serde_json::Value {
-    let fingers: Vec<serde_json::Value> = fingers(status)
-        .map(|f| {
-            serde_json::json!({
-                "name": f.name.as_str(),
-                "min_angle_deg": f.min_angle_deg,
-                "max_angle_deg": f.max_angle_deg,
-                "max_pressure_kpa": f.max_pressure_kpa,
-                "setpoint_deg": f.setpoint_deg,
-                "mode": mode_name(f.mode),
-                "faults": f.faults,
-                "fault_names": softfinger_shared::fault::describe(f.faults),
-                "owner_client_id": f.owner_client_id,
-                "owner_priority": f.owner_priority,
-                "lease_left_ms": f.lease_left_ms,
-                "setpoints_accepted": f.setpoints_accepted,
-                "setpoints_refused": f.setpoints_refused,
-            })
-        })
-        .collect();
-    serde_json::json!({
-        "protocol_version": status.version,
-        "epoch": status.epoch,
-        "rate_hz": status.rate_hz,
-        "real_time": status.real_time == 1,
-        "cycles": status.cycles,
-        "overruns": status.overruns,
-        "max_wake_latency_us": status.max_wake_latency_ns as f64 / 1e3,
-        "max_execution_us": status.max_execution_ns as f64 / 1e3,
-        "telemetry_dropped": status.telemetry_dropped,
-        "fingers": fingers,
-    })
 }
 
 fn print_status(status: &Status) {

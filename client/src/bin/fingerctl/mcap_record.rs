@@ -12,11 +12,12 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 use softfinger_client::{ClientError, Hand, Status, event};
 
-use crate::json_messages::{
+use crate::{CycleCount, receive};
+use softfinger_client::json::{
     EVENTS_TOPIC, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema, finger_topic,
     loop_message, loop_schema, status_schema, wall_offset_ns,
 };
-use crate::{CycleCount, fingers, receive, status_json};
+use softfinger_client::json::{fingers, status_json};
 
 struct Recording<W: std::io::Write + std::io::Seek> {
     writer: mcap::Writer<W>,

@@ -16,7 +16,8 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, Paragraph};
 use softfinger_client::{ClientError, Hand, Telemetry, setpoint_kind};
 
-use crate::{TelemetrySubscriber, mode_name, receive};
+use crate::{TelemetrySubscriber, receive};
+use softfinger_client::json::mode_name;
 
 /// Seconds of history in each finger's chart.
 const HISTORY_S: f64 = 5.0;

@@ -1,11 +1,10 @@
-//! The JSON messages and JSON schemas that `fingerctl record --out FILE.mcap` and `fingerctl
-//! foxglove` send: one finger's telemetry, the loop's timing, the status and the daemon's events,
-//! on the topics below (Foxglove reads JSON with a JSON schema).
+//! The hand as JSON, for the bridges (`fingerctl record --out FILE.mcap`, `fingerctl foxglove`,
+//! `softfinger-zenoh`) and `fingerctl status --json`: one finger's telemetry, the loop's timing,
+//! the status and the daemon's events with their JSON schemas (Foxglove reads JSON with a JSON
+//! schema), the topic names, and the JSON command that a bridge turns into a setpoint.
 
+use crate::{ClientError, Status, Telemetry, event, setpoint_kind};
 use serde_json::json;
-use softfinger_client::{Telemetry, event};
-
-use crate::mode_name;
 
 /// Topic names: one telemetry channel per finger, then the hand's.
 pub const LOOP_TOPIC: &str = "/softfinger/loop";
@@ -155,9 +154,93 @@ pub fn loop_message(sample: &Telemetry) -> LoopMessage {
     }
 }
 
+/// A command as a bridge receives it (JSON): `{"angle_deg": 30}`, or `"pressure_kpa"`, or `"vent":
+/// true`, with `priority` (default 1) and `lease_ms` (default 0: hold). `finger` may be left out
+/// where the topic names it.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JsonCommand {
+    pub finger: Option<String>,
+    pub angle_deg: Option<f64>,
+    pub pressure_kpa: Option<f64>,
+    #[serde(default)]
+    pub vent: bool,
+    #[serde(default = "default_priority")]
+    pub priority: u8,
+    #[serde(default)]
+    pub lease_ms: u32,
+    /// Who sends it, where one bridge serves several senders (`softfinger-zenoh`).
+    pub client: Option<String>,
+}
+
+fn default_priority() -> u8 {
+    1
+}
+
+impl JsonCommand {
+    /// (kind, value) for the daemon, or why the message is not a command.
+    pub fn kind(&self) -> Result<(u8, f64), ClientError> {
+        match (self.angle_deg, self.pressure_kpa, self.vent) {
+            (Some(angle), None, false) => Ok((setpoint_kind::ANGLE, angle)),
+            (None, Some(pressure), false) => Ok((setpoint_kind::PRESSURE, pressure)),
+            (None, None, true) => Ok((setpoint_kind::VENT, 0.0)),
+            _ => Err(ClientError::Input("give exactly one of angle_deg, pressure_kpa or vent: true".into())),
+        }
+    }
+}
+
 /// CLOCK_REALTIME − CLOCK_MONOTONIC, ns: moves the daemon's stamps to the wall clock.
 pub fn wall_offset_ns() -> i128 {
     let realtime = nix::time::clock_gettime(nix::time::ClockId::CLOCK_REALTIME)
         .map_or(0, |t| i128::from(t.tv_sec()) * 1_000_000_000 + i128::from(t.tv_nsec()));
-    realtime - i128::from(softfinger_client::monotonic_ns())
+    realtime - i128::from(crate::monotonic_ns())
+}
+
+pub fn mode_name(mode: u8) -> &'static str {
+    match mode {
+        softfinger_shared::mode::VENTED => "vented",
+        softfinger_shared::mode::TRACKING => "tracking",
+        softfinger_shared::mode::FAULTED => "faulted",
+        softfinger_shared::mode::HOLDING => "holding",
+        softfinger_shared::mode::TRACKING_PRESSURE => "pressure",
+        _ => "unknown",
+    }
+}
+
+pub fn fingers(status: &Status) -> impl Iterator<Item = &softfinger_shared::FingerStatus> {
+    status.finger.iter().take(usize::from(status.finger_count))
+}
+
+pub fn status_json(status: &Status) -> serde_json::Value {
+    let fingers: Vec<serde_json::Value> = fingers(status)
+        .map(|f| {
+            json!({
+                "name": f.name.as_str(),
+                "min_angle_deg": f.min_angle_deg,
+                "max_angle_deg": f.max_angle_deg,
+                "max_pressure_kpa": f.max_pressure_kpa,
+                "setpoint_deg": f.setpoint_deg,
+                "mode": mode_name(f.mode),
+                "faults": f.faults,
+                "fault_names": softfinger_shared::fault::describe(f.faults),
+                "owner_client_id": f.owner_client_id,
+                "owner_priority": f.owner_priority,
+                "lease_left_ms": f.lease_left_ms,
+                "setpoints_accepted": f.setpoints_accepted,
+                "setpoints_refused": f.setpoints_refused,
+            })
+        })
+        .collect();
+    json!({
+        "protocol_version": status.version,
+        "epoch": status.epoch,
+        "rate_hz": status.rate_hz,
+        "real_time": status.real_time == 1,
+        "cycles": status.cycles,
+        "overruns": status.overruns,
+        "max_wake_latency_us": status.max_wake_latency_ns as f64 / 1e3,
+        "max_execution_us": status.max_execution_ns as f64 / 1e3,
+        "telemetry_dropped": status.telemetry_dropped,
+        "fingers": fingers,
+    })
 }
