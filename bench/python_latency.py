@@ -6,15 +6,24 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Callable
 
 import softfinger
 
 
-def main() -> None:
-    instance, finger, duration_s, out = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
-    hand = softfinger.connect(instance)
+def setpoint_latency(
+    hand: softfinger.Hand,
+    finger: str,
+    send: Callable[[float], None],
+    duration_s: float,
+    out: str,
+    label: str,
+    after_each: Callable[[], object] = lambda: None,
+) -> None:
+    """Sends an angle through `send` every 20 ms for `duration_s`, times each to the first loop
+    cycle acting on it on `hand`'s telemetry (then calls `after_each`), writes the times (µs) to
+    `out` and prints p50/p99."""
     index = hand.index(finger)
-    hand.set(finger, 30.0)
     subscriber = hand.telemetry(timeout_s=2.0)
     latencies_us: list[float] = []
     toggle = False
@@ -23,12 +32,12 @@ def main() -> None:
         toggle = not toggle
         angle = 30.5 if toggle else 30.0
         sent_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
-        hand.send(finger, softfinger.Kind.ANGLE, angle)
+        send(angle)
         for sample in subscriber:
             if sample.t_ns >= sent_ns and abs(sample.finger[index].setpoint_deg - angle) < 1e-9:
                 latencies_us.append((sample.t_ns - sent_ns) / 1e3)
                 break
-        hand.refusals()
+        after_each()
         next_at = time.monotonic() + 0.02
         for sample in subscriber:
             if time.monotonic() >= next_at:
@@ -38,7 +47,18 @@ def main() -> None:
     latencies_us.sort()
     n = len(latencies_us)
     pick = lambda q: latencies_us[min(n - 1, int(q * n))]  # noqa: E731
-    print(f"python setpoint → loop µs ({n} setpoints): p50 {pick(0.5):.0f} p99 {pick(0.99):.0f} max {latencies_us[-1]:.0f}")
+    print(f"{label} setpoint → loop µs ({n} setpoints): p50 {pick(0.5):.0f} p99 {pick(0.99):.0f} max {latencies_us[-1]:.0f}")
+
+
+def main() -> None:
+    instance, finger, duration_s, out = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
+    hand = softfinger.connect(instance)
+    hand.set(finger, 30.0)
+
+    def send(angle: float) -> None:
+        hand.send(finger, softfinger.Kind.ANGLE, angle)
+
+    setpoint_latency(hand, finger, send, duration_s, out, "python", after_each=hand.refusals)
 
 
 if __name__ == "__main__":

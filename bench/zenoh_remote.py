@@ -38,33 +38,14 @@ class Counter:
 
 def latency(session: zenoh.Session, instance: str, finger: str, duration_s: float, out: str) -> None:
     import softfinger
+    from python_latency import setpoint_latency
 
-    hand = softfinger.connect(instance)
-    index = hand.index(finger)
     publisher = session.declare_publisher(f"softfinger/{instance}/setpoint/{finger}", express=True)
-    subscriber = hand.telemetry(timeout_s=2.0)
-    latencies_us: list[float] = []
-    toggle = False
-    end = time.monotonic() + duration_s
-    while time.monotonic() < end:
-        toggle = not toggle
-        angle = 30.5 if toggle else 30.0
-        sent_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+    def send(angle: float) -> None:
         publisher.put(json.dumps({"client": "bench", "angle_deg": angle, "lease_ms": 500}))
-        for sample in subscriber:
-            if sample.t_ns >= sent_ns and abs(sample.finger[index].setpoint_deg - angle) < 1e-9:
-                latencies_us.append((sample.t_ns - sent_ns) / 1e3)
-                break
-        next_at = time.monotonic() + 0.02
-        for sample in subscriber:
-            if time.monotonic() >= next_at:
-                break
-    with open(out, "w") as f:
-        f.writelines(f"{us:.1f}\n" for us in latencies_us)
-    latencies_us.sort()
-    n = len(latencies_us)
-    pick = lambda q: latencies_us[min(n - 1, int(q * n))]  # noqa: E731
-    print(f"zenoh setpoint → loop µs ({n} setpoints): p50 {pick(0.5):.0f} p99 {pick(0.99):.0f} max {latencies_us[-1]:.0f}")
+
+    setpoint_latency(softfinger.connect(instance), finger, send, duration_s, out, "zenoh")
 
 
 def main() -> None:

@@ -95,7 +95,7 @@ fn a_finger_recalibrated_on_the_rig_goes_where_it_is_told() {
     let config = Config::parse(&with_true_maps(), "true-maps.toml").unwrap();
     let instance = format!("cal{}", std::process::id());
     let (daemon_instance, daemon_config) = (instance.clone(), config.clone());
-    let daemon = std::thread::spawn(move || softfinger::daemon::run::run(&daemon_config, &daemon_instance));
+    let daemon = std::thread::spawn(move || softfinger::daemon::run::run(&daemon_config, &daemon_instance, &[]));
     let fits: Vec<_> = TRUTHS.iter().enumerate().map(|(i, (name, ..))| calibrate(&instance, name, i)).collect();
     nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM).unwrap();
     daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");

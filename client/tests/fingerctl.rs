@@ -22,7 +22,7 @@ fn fingerctl_speaks_to_a_running_daemon() {
     let daemon_instance = instance.clone();
     let daemon = std::thread::spawn(move || {
         let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
-        softfinger::daemon::run::run(&config, &daemon_instance)
+        softfinger::daemon::run::run(&config, &daemon_instance, &[])
     });
     // Wait for the daemon's services.
     let mut status = fingerctl(&instance, &["status", "--json"]);
@@ -125,7 +125,7 @@ const DAEMON_INSTANCE: &str = "SOFTFINGER_TEST_DAEMON_INSTANCE";
 fn daemon_process() {
     let instance = std::env::var(DAEMON_INSTANCE).expect("run by a_streaming_command_stops_when_its_daemon_restarts");
     let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
-    softfinger::daemon::run::run(&config, &instance).unwrap();
+    softfinger::daemon::run::run(&config, &instance, &[]).unwrap();
 }
 
 fn start_daemon(instance: &str) -> std::process::Child {

@@ -27,6 +27,13 @@ enum Command {
         /// Put every service under this instance name [default: $SOFTFINGER_INSTANCE, else "softfinger"].
         #[arg(long)]
         instance: Option<String>,
+        /// A scenario file whose plant events (its leaks and faults) the simulated plant suffers,
+        /// timed from the start; its setpoints are left to the clients.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// The finger that suffers the scenario's events [default: every finger].
+        #[arg(long, requires = "scenario")]
+        finger: Option<String>,
     },
     /// Run a scenario against the simulated plant; writes DIR/<name>.csv and DIR/<name>.png and
     /// prints its metrics as one JSON line last.
@@ -103,17 +110,20 @@ impl Failure {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     softfinger::logging::init(softfinger::logging::DAEMON_DEFAULT);
-    let result = match cli.command.unwrap_or(Command::Run { config: None, instance: None }) {
-        Command::Run { config, instance } => run(config.as_deref(), instance),
-        Command::Simulate { scenario, config, controller, supply_kpa, seed, out, finger } => {
-            simulate(&scenario, config.as_deref(), controller, supply_kpa, seed, &out, finger.as_deref())
-        }
-        Command::Commission { config, finger, seed, out } => {
-            commission(config.as_deref(), finger.as_deref(), seed, &out)
-        }
-        Command::Calibrate { table } => calibrate_table(&table),
-        Command::CheckConfig { file } => check_config(&file),
-    };
+    let result =
+        match cli.command.unwrap_or(Command::Run { config: None, instance: None, scenario: None, finger: None }) {
+            Command::Run { config, instance, scenario, finger } => {
+                run(config.as_deref(), instance, scenario.as_deref(), finger.as_deref())
+            }
+            Command::Simulate { scenario, config, controller, supply_kpa, seed, out, finger } => {
+                simulate(&scenario, config.as_deref(), controller, supply_kpa, seed, &out, finger.as_deref())
+            }
+            Command::Commission { config, finger, seed, out } => {
+                commission(config.as_deref(), finger.as_deref(), seed, &out)
+            }
+            Command::Calibrate { table } => calibrate_table(&table),
+            Command::CheckConfig { file } => check_config(&file),
+        };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Failure::Input(message)) => {
@@ -261,13 +271,34 @@ fn load_config(path: Option<&Path>) -> Result<Config, Failure> {
     .map_err(Failure::input)
 }
 
-fn run(config_path: Option<&Path>, instance: Option<String>) -> Result<(), Failure> {
+fn run(
+    config_path: Option<&Path>,
+    instance: Option<String>,
+    scenario: Option<&str>,
+    finger: Option<&str>,
+) -> Result<(), Failure> {
     let config = load_config(config_path)?;
     let instance = instance
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
         .unwrap_or_else(|| softfinger_shared::service::DEFAULT_INSTANCE.to_owned());
     softfinger_shared::iceoryx_config(&instance).map_err(Failure::input)?;
-    softfinger::daemon::run::run(&config, &instance).map_err(Failure::runtime)
+    let mut plant_events = Vec::new();
+    if let Some(scenario) = scenario {
+        let suffering: Vec<usize> = match finger {
+            Some(name) => {
+                let named = config.finger(Some(name)).map_err(Failure::input)?;
+                vec![config.fingers.iter().position(|f| std::ptr::eq(f, named)).expect("found above")]
+            }
+            None => (0..config.fingers.len()).collect(),
+        };
+        for &i in &suffering {
+            let finger = &config.fingers[i];
+            let scenario = Scenario::resolve(scenario, finger).map_err(Failure::input)?;
+            let inlet = config.plant_params(finger, config.supply.pressure_kpa).valves.inlet.conductance;
+            plant_events.extend(scenario.plant_events(inlet).map(|(at_s, event)| (at_s, i, event)));
+        }
+    }
+    softfinger::daemon::run::run(&config, &instance, &plant_events).map_err(Failure::runtime)
 }
 
 fn calibrate_table(path: &Path) -> Result<(), Failure> {

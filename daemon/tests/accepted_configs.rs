@@ -108,6 +108,7 @@ fn runs_or_is_refused(text: &str) -> Result<(), TestCaseError> {
         ],
         sines: vec![],
         leaks: vec![],
+        faults: vec![],
     };
     for law in [ControllerKind::AsmcEso, ControllerKind::Hysteresis] {
         let setup = Setup { config: &config, finger, law, supply_kpa: config.supply.pressure_kpa, seed: 1 };

@@ -24,8 +24,13 @@ impl Daemon {
     }
 
     fn start_on(instance: String) -> Self {
+        Self::start_with(instance, &[])
+    }
+
+    fn start_with(instance: String, args: &[&str]) -> Self {
         let child = Command::new(env!("CARGO_BIN_EXE_fingerd"))
             .args(["run", "--instance", &instance])
+            .args(args)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -167,6 +172,34 @@ fn three_clients_drive_three_fingers_at_once() {
     hold_until(&telemetry, 200, "thumb 20°, middle 45°, little 60°", |s| {
         near(s, 0, 20.0) && near(s, 2, 45.0) && near(s, 4, 60.0) && s.finger[1].mode == mode::VENTED
     });
+}
+
+#[test]
+fn a_scenario_s_faults_play_on_the_running_daemon() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("faults.toml");
+    std::fs::write(&scenario, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k1_stuck_closed\"\n").unwrap();
+    let daemon = Daemon::start_with(
+        format!("t{}_scenario", std::process::id()),
+        &["--scenario", scenario.to_str().unwrap(), "--finger", "index"],
+    );
+    let mut hand = daemon.connect();
+    let telemetry = hand.telemetry().unwrap();
+    hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
+    hand.command("middle", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
+    let sample = hold_until(&telemetry, 200, "middle at 30°", |s| near(s, 2, 30.0));
+    let index = &sample.finger[1];
+    assert!(index.k1 == 1 && index.p_meas_kpa < 1.0, "index asks for air that never comes: {index:?}");
+
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k3_stuck\"\n").unwrap();
+    let refused = Command::new(env!("CARGO_BIN_EXE_fingerd"))
+        .args(["run", "--instance", "unused", "--scenario", bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{message}");
+    assert!(message.contains("bad.toml:4: fault[0].kind: unknown variant `k3_stuck`"), "{message}");
 }
 
 #[test]

@@ -7,7 +7,7 @@ use softfinger::interface::ValveCommand;
 use softfinger::interface::{PressureInputs, ValveBank};
 use softfinger::model::angle_map::AngleMap;
 use softfinger::model::leak::Leaks;
-use softfinger::sim::plant::{FingerPlant, SimHand};
+use softfinger::sim::plant::{FingerPlant, PlantEvent, SimHand};
 
 fn config() -> Config {
     Config::parse(SIM_CONFIG, "sim.toml").expect("the built-in configuration is valid")
@@ -87,7 +87,7 @@ proptest! {
         let config = config();
         let finger = &config.fingers[0];
         let mut plant = FingerPlant::new(config.plant_params(finger, supply_kpa), seed);
-        plant.add_leak(Leaks { orifice_conductance: orifice_ratio * 1e-10, mass_flow: leak_flow });
+        plant.suffer(PlantEvent::Leak(Leaks { orifice_conductance: orifice_ratio * 1e-10, mass_flow: leak_flow }));
         let mut hand = SimHand::new(vec![plant]);
         for &(command, periods) in &commands {
             let command = [ValveCommand::Hold, ValveCommand::Fill, ValveCommand::Vent][command as usize];

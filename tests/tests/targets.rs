@@ -93,6 +93,7 @@ fn other_scenarios() -> Vec<Scenario> {
             setpoints: steps(setpoints),
             sines: vec![],
             leaks: leak.into_iter().collect(),
+            faults: vec![],
         };
     let orifice = |at_s, ratio| Some(LeakEvent { at_s, conductance_ratio: Some(ratio), mass_flow_kg_s: None });
     vec![

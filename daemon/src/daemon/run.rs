@@ -18,6 +18,7 @@ use crate::interface::Backend;
 use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::hand_loop::{HandLoop, LoopFinger};
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
+use crate::sim::plant::PlantEvent;
 
 /// Why `fingerd run` could not run, or stopped badly.
 #[derive(Debug, thiserror::Error)]
@@ -38,6 +39,8 @@ pub enum RunError {
     RealTimeRefused,
     #[error("the loop thread panicked")]
     LoopPanicked,
+    #[error("a scenario's plant events play on the simulated plant only (hardware.backend = \"sim\")")]
+    ScenarioOnHardware,
 }
 
 /// A fresh run's epoch: random (std's per-process hash keys, drawn from the OS), never 0.
@@ -79,14 +82,20 @@ impl Drop for StopSignals {
     }
 }
 
-/// Runs the hand of `config` on its backend under `instance` until SIGTERM or SIGINT.
-pub fn run(config: &Config, instance: &str) -> Result<(), RunError> {
+/// Runs the hand of `config` on its backend under `instance` until SIGTERM or SIGINT; on the
+/// simulated plant, `plant_events` (at_s, finger, event) happen at their times since the start.
+pub fn run(config: &Config, instance: &str, plant_events: &[(f64, usize, PlantEvent)]) -> Result<(), RunError> {
     let signals = StopSignals::register()?;
     let stop = &signals.raised;
     match config.hardware.backend {
         BackendKind::Sim => {
-            serve(config, instance, config.sim_hand(1), "the simulated plant", std::time::Duration::ZERO, stop)
+            let mut hand = config.sim_hand(1);
+            for &(at_s, finger, event) in plant_events {
+                hand.schedule(at_s, finger, event);
+            }
+            serve(config, instance, hand, "the simulated plant", std::time::Duration::ZERO, stop)
         }
+        BackendKind::Hardware if !plant_events.is_empty() => Err(RunError::ScenarioOnHardware),
         BackendKind::Hardware => {
             let backend = HardwareHand::open(&config.hand_spec()?)?;
             let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);

@@ -1,6 +1,8 @@
 //! The simulated plant: valves with delay and minimum on-time, the chamber's energy equation, leaks,
-//! the finger's second-order bending and the pressure sensor. It implements the same `ValveBank`
-//! and `PressureInputs` traits as the hardware drivers, and is deterministic for a given seed.
+//! the finger's second-order bending and the pressure sensor, and the faults they can suffer
+//! (stuck valves, a lost supply, a stuck or offset sensor), scheduled in plant time. It implements
+//! the same `ValveBank` and `PressureInputs` traits as the hardware drivers, and is deterministic
+//! for a given seed.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -33,15 +35,48 @@ pub struct FingerPlantParams {
     pub step_s: f64,
 }
 
+/// A fault a simulated finger can suffer; it lasts to the end of the run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantFault {
+    /// K1 stays open (`true`) or closed (`false`) whatever it is commanded.
+    K1Stuck(bool),
+    K2Stuck(bool),
+    /// The supply falls to this gauge pressure, Pa (0: gone).
+    SupplyLoss {
+        to_pa: f64,
+    },
+    /// The sensor keeps its last reading.
+    SensorStuck,
+    /// The sensor reads this much high (Pa; negative: low), on top of any earlier offset.
+    SensorOffset {
+        offset_pa: f64,
+    },
+}
+
+/// What can happen to a simulated finger at a chosen time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantEvent {
+    /// A further leak opens.
+    Leak(Leaks),
+    Fault(PlantFault),
+}
+
 /// One simulated finger.
 #[derive(Clone, Debug)]
 pub struct FingerPlant {
     params: FingerPlantParams,
     k1: ValveActuator,
     k2: ValveActuator,
+    /// A stuck valve's position, whatever it is commanded.
+    k1_stuck: Option<bool>,
+    k2_stuck: Option<bool>,
     leaks: Leaks,
     bending: FingerState,
     pressure_pa: f64,
+    sensor_offset_pa: f64,
+    /// The reading a stuck sensor keeps.
+    sensor_stuck_at: Option<f64>,
+    last_reading_pa: f64,
     rng: ChaCha8Rng,
 }
 
@@ -52,9 +87,14 @@ impl FingerPlant {
             params,
             k1: ValveActuator::new(params.valve_delay_s, params.valve_min_on_s),
             k2: ValveActuator::new(params.valve_delay_s, params.valve_min_on_s),
+            k1_stuck: None,
+            k2_stuck: None,
             leaks: Leaks::default(),
             bending: FingerState::default(),
             pressure_pa: 0.0,
+            sensor_offset_pa: 0.0,
+            sensor_stuck_at: None,
+            last_reading_pa: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -71,13 +111,27 @@ impl FingerPlant {
 
     /// Whether K1 and K2 were open during the last integration step.
     pub fn valves_open(&self) -> (bool, bool) {
-        (self.k1.was_open(), self.k2.was_open())
+        (self.k1_stuck.unwrap_or(self.k1.was_open()), self.k2_stuck.unwrap_or(self.k2.was_open()))
     }
 
-    /// Opens a further leak (leaks add up).
-    pub fn add_leak(&mut self, leak: Leaks) {
-        self.leaks.orifice_conductance += leak.orifice_conductance;
-        self.leaks.mass_flow += leak.mass_flow;
+    /// What happens to the finger now: a further leak (leaks add up), or a fault.
+    pub fn suffer(&mut self, event: PlantEvent) {
+        match event {
+            PlantEvent::Leak(leak) => {
+                self.leaks.orifice_conductance += leak.orifice_conductance;
+                self.leaks.mass_flow += leak.mass_flow;
+            }
+            PlantEvent::Fault(PlantFault::K1Stuck(open)) => self.k1_stuck = Some(open),
+            PlantEvent::Fault(PlantFault::K2Stuck(open)) => self.k2_stuck = Some(open),
+            PlantEvent::Fault(PlantFault::SupplyLoss { to_pa }) => self.params.valves.supply_pa = to_pa,
+            PlantEvent::Fault(PlantFault::SensorStuck) => self.sensor_stuck_at = Some(self.last_reading_pa),
+            PlantEvent::Fault(PlantFault::SensorOffset { offset_pa }) => self.sensor_offset_pa += offset_pa,
+        }
+    }
+
+    /// The supply valve's conductance, which leaks are sized against.
+    pub fn inlet_conductance(&self) -> f64 {
+        self.params.valves.inlet.conductance
     }
 
     fn command(&mut self, now_s: f64, command: ValveCommand) {
@@ -87,7 +141,9 @@ impl FingerPlant {
 
     fn sense(&mut self) -> f64 {
         let noise: f64 = StandardNormal.sample(&mut self.rng);
-        self.params.sensor.read(self.pressure_pa, noise)
+        let reading = self.params.sensor.read(self.pressure_pa + self.sensor_offset_pa, noise);
+        self.last_reading_pa = self.sensor_stuck_at.unwrap_or(reading);
+        self.last_reading_pa
     }
 
     /// Integrates from `start_s` over `duration_s` in whole steps of about `step_s`.
@@ -105,10 +161,13 @@ impl FingerPlant {
         let p = self.pressure_pa;
         let valves = &self.params.valves;
         let mut flow = 0.0;
-        if self.k1.is_open(now_s) {
+        // The actuators run on their commands even when stuck, so that a stuck valve's is_open
+        // keeps its queue of commands moving.
+        let (k1_commanded, k2_commanded) = (self.k1.is_open(now_s), self.k2.is_open(now_s));
+        if self.k1_stuck.unwrap_or(k1_commanded) {
             flow += valves.inlet_flow(p);
         }
-        if self.k2.is_open(now_s) {
+        if self.k2_stuck.unwrap_or(k2_commanded) {
             flow += valves.outlet_flow(p);
         }
         flow -= self.leaks.outflow(p, valves.outlet.critical_ratio, valves.temperature_k);
@@ -119,11 +178,14 @@ impl FingerPlant {
     }
 }
 
-/// A simulated hand: its fingers and the plant's clock.
+/// A simulated hand: its fingers, the plant's clock and what is to happen to the fingers.
 #[derive(Clone, Debug)]
 pub struct SimHand {
     fingers: Vec<FingerPlant>,
     now_s: f64,
+    /// Scheduled events in time order, as (at_s, finger, event); the first `applied` have happened.
+    events: Vec<(f64, usize, PlantEvent)>,
+    applied: usize,
     /// Raised by the emergency stop: the valves vent from the moment it acted (the simulated time
     /// of the next advance) until the loop writes again.
     stopped: Arc<AtomicBool>,
@@ -140,7 +202,25 @@ impl EmergencyStop for SimEmergencyStop {
 
 impl SimHand {
     pub fn new(fingers: Vec<FingerPlant>) -> Self {
-        Self { fingers, now_s: 0.0, stopped: Arc::new(AtomicBool::new(false)) }
+        Self { fingers, now_s: 0.0, events: Vec::new(), applied: 0, stopped: Arc::new(AtomicBool::new(false)) }
+    }
+
+    /// Schedules `event` for finger `finger` at plant time `at_s` (set up before the run: this
+    /// allocates; applying the events later does not).
+    pub fn schedule(&mut self, at_s: f64, finger: usize, event: PlantEvent) {
+        assert!(finger < self.fingers.len(), "finger {finger} of a hand of {}", self.fingers.len());
+        let position = self.events.partition_point(|&(t, _, _)| t <= at_s);
+        self.events.insert(position, (at_s, finger, event));
+    }
+
+    /// Applies the scheduled events due by `horizon_s`.
+    pub fn apply_due(&mut self, horizon_s: f64) {
+        while let Some(&(at_s, finger, event)) = self.events.get(self.applied)
+            && at_s <= horizon_s
+        {
+            self.fingers[finger].suffer(event);
+            self.applied += 1;
+        }
     }
 
     pub fn finger(&self, index: usize) -> &FingerPlant {
@@ -168,6 +248,7 @@ impl SimHand {
             finger.advance(self.now_s, duration_s);
         }
         self.now_s += duration_s;
+        self.apply_due(self.now_s);
     }
 }
 
@@ -210,5 +291,102 @@ impl Backend for SimHand {
 
     fn true_angle(&self, finger: usize) -> f64 {
         self.finger(finger).angle()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Config, SIM_CONFIG};
+
+    /// One finger of config/sim.toml at a 400 kPa supply, and a step of 0.5 ms.
+    fn hand() -> SimHand {
+        let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+        SimHand::new(vec![FingerPlant::new(config.plant_params(&config.fingers[0], 400.0), 7)])
+    }
+
+    /// Holds `command` for `seconds` in 0.5 ms periods; returns the last reading, Pa.
+    fn hold(hand: &mut SimHand, command: ValveCommand, seconds: f64) -> f64 {
+        let mut reading = [0.0];
+        for _ in 0..(seconds / 5e-4).round() as usize {
+            hand.write(&[command]).unwrap();
+            hand.advance(5e-4);
+            hand.read(&mut reading).unwrap();
+        }
+        reading[0]
+    }
+
+    fn fault(at_s: f64, fault: PlantFault) -> (f64, usize, PlantEvent) {
+        (at_s, 0, PlantEvent::Fault(fault))
+    }
+
+    #[test]
+    fn a_stuck_valve_ignores_its_commands() {
+        let mut healthy = hand();
+        hold(&mut healthy, ValveCommand::Fill, 0.3);
+        let filled = healthy.finger(0).pressure_pa();
+        assert!(filled > 100e3, "{filled}");
+
+        for (stuck, command, check) in [
+            (PlantFault::K1Stuck(false), ValveCommand::Fill, "K1 stuck closed: no air in"),
+            (PlantFault::K1Stuck(true), ValveCommand::Hold, "K1 stuck open: air in while holding"),
+            (PlantFault::K2Stuck(true), ValveCommand::Fill, "K2 stuck open: less air in than healthy"),
+        ] {
+            let mut hand = hand();
+            let (at_s, finger, event) = fault(0.0, stuck);
+            hand.schedule(at_s, finger, event);
+            hand.apply_due(0.0);
+            hold(&mut hand, command, 0.3);
+            let p = hand.finger(0).pressure_pa();
+            let ok = match stuck {
+                PlantFault::K1Stuck(false) => p == 0.0,
+                PlantFault::K1Stuck(true) => p > 100e3,
+                _ => p > 0.0 && p < 0.8 * filled,
+            };
+            assert!(ok, "{check}: {p} Pa (healthy fill {filled} Pa)");
+            let k1_open = hand.finger(0).valves_open().0;
+            assert_eq!(k1_open, stuck != PlantFault::K1Stuck(false), "{check}: the plant reports K1 as it is");
+        }
+    }
+
+    #[test]
+    fn a_lost_supply_drains_the_finger_through_an_open_inlet() {
+        let mut hand = hand();
+        hold(&mut hand, ValveCommand::Fill, 0.3);
+        hold(&mut hand, ValveCommand::Hold, 0.05);
+        let filled = hand.finger(0).pressure_pa();
+        hand.schedule(0.36, 0, PlantEvent::Fault(PlantFault::SupplyLoss { to_pa: 0.0 }));
+        hold(&mut hand, ValveCommand::Hold, 0.1);
+        assert_eq!(hand.finger(0).pressure_pa(), filled, "closed valves hold the air");
+        hold(&mut hand, ValveCommand::Fill, 0.3);
+        assert!(hand.finger(0).pressure_pa() < 0.2 * filled, "{} Pa", hand.finger(0).pressure_pa());
+    }
+
+    #[test]
+    fn a_stuck_sensor_keeps_its_reading_and_an_offset_adds() {
+        let mut hand = hand();
+        hold(&mut hand, ValveCommand::Fill, 0.1);
+        hand.schedule(0.1, 0, PlantEvent::Fault(PlantFault::SensorOffset { offset_pa: 20e3 }));
+        let reading = hold(&mut hand, ValveCommand::Hold, 0.05);
+        let truth = hand.finger(0).pressure_pa();
+        assert!((reading - truth - 20e3).abs() < 2e3, "read {reading} Pa at {truth} Pa");
+        hand.schedule(0.2, 0, PlantEvent::Fault(PlantFault::SensorStuck));
+        let stuck = hold(&mut hand, ValveCommand::Hold, 0.1);
+        assert_eq!(hold(&mut hand, ValveCommand::Fill, 0.1), stuck);
+        assert!(hand.finger(0).pressure_pa() > truth + 50e3, "the pressure moved; the reading did not");
+    }
+
+    #[test]
+    fn events_happen_when_plant_time_reaches_them() {
+        let mut hand = hand();
+        hand.schedule(0.2, 0, PlantEvent::Fault(PlantFault::K1Stuck(false)));
+        hand.schedule(0.1, 0, PlantEvent::Leak(Leaks { orifice_conductance: 0.0, mass_flow: 1e-5 }));
+        hold(&mut hand, ValveCommand::Fill, 0.19);
+        assert_eq!(hand.applied, 1, "the leak at 0.1 s, not yet the valve at 0.2 s");
+        let before = hand.finger(0).pressure_pa();
+        hold(&mut hand, ValveCommand::Fill, 0.02);
+        assert_eq!(hand.applied, 2);
+        hold(&mut hand, ValveCommand::Fill, 0.1);
+        assert!(hand.finger(0).pressure_pa() < before, "K1 closed for good, the leak goes on");
     }
 }

@@ -7,7 +7,6 @@ use crate::config::{Config, ControllerKind, FingerConfig};
 use crate::control::finger_controller::{FingerController, Override};
 use crate::control::valve_learning::LearnedValves;
 use crate::interface::{PressureInputs, ValveBank};
-use crate::model::leak::Leaks;
 use crate::sim::plant::{FingerPlant, SimHand};
 use crate::sim::scenario::Scenario;
 use crate::units::{pa_to_kpa, rad_to_deg};
@@ -67,20 +66,14 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
     let plant_params = setup.config.plant_params(setup.finger, setup.supply_kpa);
     let mut hand = SimHand::new(vec![FingerPlant::new(plant_params, setup.seed)]);
     let mut controller: FingerController = setup.finger.controller(period, setup.law, setup.supply_kpa);
-    let mut leaks_opened = 0;
-    let mut leaks = scenario.leaks.clone();
-    leaks.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    for (at_s, event) in scenario.plant_events(plant_params.valves.inlet.conductance) {
+        hand.schedule(at_s, 0, event);
+    }
     let periods = (scenario.duration_s / period).round() as u64;
     let mut measured = [0.0];
     for k in 0..periods {
         let t = k as f64 * period;
-        while leaks_opened < leaks.len() && leaks[leaks_opened].at_s <= t + 0.5 * period {
-            let event = leaks[leaks_opened];
-            let conductance = event.conductance_ratio.unwrap_or(0.0) * plant_params.valves.inlet.conductance;
-            let leak = Leaks { orifice_conductance: conductance, mass_flow: event.mass_flow_kg_s.unwrap_or(0.0) };
-            hand.finger_mut(0).add_leak(leak);
-            leaks_opened += 1;
-        }
+        hand.apply_due(t + 0.5 * period);
         let setpoint_deg = scenario.angle_deg_at(t);
         controller.set_setpoint(setpoint_deg.to_radians(), t);
         // The simulated backend cannot fail: a wrong channel count is a programming error here.

@@ -4,7 +4,10 @@
 use serde::Deserialize;
 
 use crate::config::FingerConfig;
+use crate::model::leak::Leaks;
+use crate::sim::plant::{PlantEvent, PlantFault};
 use crate::toml_input::{InputError, Source, read_file};
+use crate::units::kpa_to_pa;
 
 /// An angle step.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -35,6 +38,50 @@ pub struct LeakEvent {
     pub mass_flow_kg_s: Option<f64>,
 }
 
+/// What a fault entry does to the plant (`kind` in a scenario file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    K1StuckClosed,
+    K1StuckOpen,
+    K2StuckClosed,
+    K2StuckOpen,
+    /// The supply falls to `to_kpa` (default 0: gone).
+    SupplyLoss,
+    /// The sensor keeps its last reading.
+    SensorStuck,
+    /// The sensor reads `offset_kpa` high (negative: low).
+    SensorOffsetKpa,
+}
+
+/// A fault that the plant suffers from `at_s` to the end of the run.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultEvent {
+    pub at_s: f64,
+    pub kind: FaultKind,
+    /// `supply_loss` only: the supply's gauge pressure afterwards, kPa.
+    pub to_kpa: Option<f64>,
+    /// `sensor_offset_kpa` only.
+    pub offset_kpa: Option<f64>,
+}
+
+impl FaultEvent {
+    fn fault(&self) -> PlantFault {
+        match self.kind {
+            FaultKind::K1StuckClosed => PlantFault::K1Stuck(false),
+            FaultKind::K1StuckOpen => PlantFault::K1Stuck(true),
+            FaultKind::K2StuckClosed => PlantFault::K2Stuck(false),
+            FaultKind::K2StuckOpen => PlantFault::K2Stuck(true),
+            FaultKind::SupplyLoss => PlantFault::SupplyLoss { to_pa: kpa_to_pa(self.to_kpa.unwrap_or(0.0)) },
+            FaultKind::SensorStuck => PlantFault::SensorStuck,
+            FaultKind::SensorOffsetKpa => {
+                PlantFault::SensorOffset { offset_pa: kpa_to_pa(self.offset_kpa.unwrap_or(0.0)) }
+            }
+        }
+    }
+}
+
 /// A scenario as read from a file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -48,6 +95,8 @@ pub struct Scenario {
     pub sines: Vec<SineWindow>,
     #[serde(default, rename = "leak")]
     pub leaks: Vec<LeakEvent>,
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<FaultEvent>,
 }
 
 /// The names of the built-in scenarios.
@@ -66,6 +115,7 @@ impl Scenario {
                 setpoints: steps(&[(0.0, 10.0), (2.0, 50.0), (4.0, 20.0)]),
                 sines: vec![],
                 leaks: vec![],
+                faults: vec![],
             },
             "sine" => Scenario {
                 name: Some("sine".into()),
@@ -74,6 +124,7 @@ impl Scenario {
                 setpoints: vec![],
                 sines: vec![SineWindow { from_s: 0.0, to_s: 4.0, bias_deg: 30.0, amp_deg: 20.0, freq_hz: 0.625 }],
                 leaks: vec![],
+                faults: vec![],
             },
             "leak" => Scenario {
                 name: Some("leak".into()),
@@ -82,6 +133,7 @@ impl Scenario {
                 setpoints: steps(&[(0.0, 30.0)]),
                 sines: vec![],
                 leaks: vec![LeakEvent { at_s: 0.5, conductance_ratio: Some(0.02), mass_flow_kg_s: None }],
+                faults: vec![],
             },
             _ => return None,
         };
@@ -201,7 +253,49 @@ impl Scenario {
                 }
             }
         }
+        let supply_kpa = self.supply_kpa;
+        for (i, f) in self.faults.iter().enumerate() {
+            time(format!("fault[{i}].at_s"), f.at_s)?;
+            let key = |name: &str| format!("fault[{i}].{name}");
+            if f.to_kpa.is_some() && f.kind != FaultKind::SupplyLoss {
+                return Err((key("to_kpa"), format!("only a supply_loss fault takes to_kpa, not {:?}", f.kind)));
+            }
+            if f.offset_kpa.is_some() && f.kind != FaultKind::SensorOffsetKpa {
+                return Err((
+                    key("offset_kpa"),
+                    format!("only a sensor_offset_kpa fault takes offset_kpa, not {:?}", f.kind),
+                ));
+            }
+            if let Some(to) = f.to_kpa {
+                let supply = supply_kpa.unwrap_or(1000.0);
+                if !(to.is_finite() && (0.0..supply).contains(&to)) {
+                    return Err((key("to_kpa"), format!("must lie in [0, {supply}) kPa (below the supply), got {to}")));
+                }
+            }
+            if f.kind == FaultKind::SensorOffsetKpa {
+                match f.offset_kpa {
+                    None => return Err((key("offset_kpa"), "a sensor_offset_kpa fault needs offset_kpa".into())),
+                    Some(offset) if !(offset.is_finite() && offset.abs() <= 1000.0) => {
+                        return Err((key("offset_kpa"), format!("must lie in [-1000, 1000] kPa, got {offset}")));
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// The plant events of the scenario (its leaks and faults) with their times; leaks sized as a
+    /// fraction of `inlet_conductance`, the supply valve's.
+    pub fn plant_events(&self, inlet_conductance: f64) -> impl Iterator<Item = (f64, PlantEvent)> + '_ {
+        let leaks = self.leaks.iter().map(move |l| {
+            let leak = Leaks {
+                orifice_conductance: l.conductance_ratio.unwrap_or(0.0) * inlet_conductance,
+                mass_flow: l.mass_flow_kg_s.unwrap_or(0.0),
+            };
+            (l.at_s, PlantEvent::Leak(leak))
+        });
+        leaks.chain(self.faults.iter().map(|f| (f.at_s, PlantEvent::Fault(f.fault()))))
     }
 
     /// The angle setpoint (deg) at time `t_s`: a sine window if one covers `t_s`, else the latest
@@ -244,6 +338,37 @@ mod tests {
         assert!((sine.angle_deg_at(0.4) - 50.0).abs() < 1e-9);
         for name in BUILT_IN {
             assert!(Scenario::built_in(name).unwrap().validate(&finger()).is_ok());
+        }
+    }
+
+    #[test]
+    fn fault_entries_are_read_and_bad_ones_named() {
+        let faults = "duration_s = 2.0\nsupply_kpa = 400.0\n[[fault]]\nat_s = 0.5\nkind = \"k1_stuck_open\"\n\
+                      [[fault]]\nat_s = 1.0\nkind = \"supply_loss\"\nto_kpa = 50.0\n\
+                      [[fault]]\nat_s = 1.5\nkind = \"sensor_offset_kpa\"\noffset_kpa = -20.0\n";
+        let scenario = parse(faults).unwrap();
+        let events: Vec<_> = scenario.plant_events(1.0).map(|(_, e)| e).collect();
+        assert_eq!(
+            events,
+            [
+                PlantEvent::Fault(PlantFault::K1Stuck(true)),
+                PlantEvent::Fault(PlantFault::SupplyLoss { to_pa: 50e3 }),
+                PlantEvent::Fault(PlantFault::SensorOffset { offset_pa: -20e3 }),
+            ]
+        );
+        for (entry, key, line) in [
+            ("at_s = 0.5\nkind = \"k3_stuck\"", "fault[0].kind", 5),
+            ("at_s = 5.0\nkind = \"sensor_stuck\"", "fault[0].at_s", 4),
+            ("at_s = 0.5\nkind = \"supply_loss\"\nto_kpa = 400.0", "fault[0].to_kpa", 6),
+            ("at_s = 0.5\nkind = \"k2_stuck_open\"\nto_kpa = 10.0", "fault[0].to_kpa", 6),
+            ("at_s = 0.5\nkind = \"sensor_offset_kpa\"", "fault[0].offset_kpa", 3),
+            ("at_s = 0.5\nkind = \"sensor_stuck\"\noffset_kpa = 1.0", "fault[0].offset_kpa", 6),
+        ] {
+            let e = parse(&format!("duration_s = 2.0\nsupply_kpa = 400.0\n[[fault]]\n{entry}\n")).unwrap_err();
+            assert_eq!(e.key, key, "{entry}: {e}");
+            if key != "fault[0].offset_kpa" || entry.contains("offset_kpa =") {
+                assert_eq!(e.line, Some(line), "{entry}: {e}");
+            }
         }
     }
 

@@ -477,7 +477,7 @@ mod tests {
         let instance = instance.to_owned();
         std::thread::spawn(move || {
             let config = softfinger::config::Config::parse(softfinger::config::SIM_CONFIG, "sim.toml").unwrap();
-            softfinger::daemon::run::run(&config, &instance).unwrap();
+            softfinger::daemon::run::run(&config, &instance, &[]).unwrap();
         })
     }
 
