@@ -19,6 +19,7 @@ every=${SOAK_SAMPLE_S:-30}
 profile=${SOAK_PROFILE:-release}
 out=bench/out
 mkdir -p "$out"
+: > "$out/soak-clients.log"
 cargo build -q --profile "$profile" -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl \
   --example soak_subscribers
 bin=target/$([ "$profile" = release ] && echo release || echo debug)
@@ -67,10 +68,16 @@ client() {
   echo "$kind,$killed,$code" >> "$exits"
 }
 
-# One row of the CSV.
+# One row of the CSV. A failed status query is an unexpected exit like any client's (kind
+# "sampler"), and is tried again; three failures in a row end the soak.
 sample() {
-  local t=$1 status
-  status=$("${ctl[@]}" status --json)
+  local t=$1 status tries=0 code
+  until status=$("${ctl[@]}" status --json 2>> "$out/soak-clients.log"); do
+    code=$?
+    echo "sampler,0,$code" >> "$exits"
+    tries=$((tries + 1))
+    [ $tries -lt 3 ] || { echo "soak: fingerd answered no status three times in a row" >&2; return 1; }
+  done
   printf '%s,%s,%s,%s,%s,%s\n' "$t" \
     "$(awk '/^VmRSS/ { print $2 }' /proc/$daemon/status)" \
     "$(ls /proc/$daemon/fd | wc -l)" \

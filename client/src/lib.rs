@@ -108,6 +108,11 @@ type PendingReply = iceoryx2::pending_response::PendingResponse<ipc::Service, Se
 /// Most commands a client keeps waiting for their verdicts; a stream that sends faster than it
 /// reads forgets the verdicts of its oldest (the daemon still judges them).
 const MAX_OUTSTANDING: usize = 8;
+/// The longest a wait sleeps on the daemon's events before it looks again at what it waits for:
+/// one status period. An event can be missed — a soak saw one `connect` in about 5700 sleep through
+/// its whole 800 ms wait for the status while the daemon published it every 100 ms — and then costs
+/// at most this.
+const MISSED_WAKE_UP_BOUND: Duration = Duration::from_millis(100);
 /// Most verdicts kept that nobody has asked for yet.
 const MAX_UNCLAIMED: usize = 64;
 
@@ -237,13 +242,17 @@ impl Hand {
     fn wait_alive(&self, timeout: Duration) -> Result<u32, ClientError> {
         let deadline = Instant::now() + timeout;
         let mut first_cycles = None;
-        while Instant::now() < deadline {
+        loop {
             while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
                 match first_cycles {
                     None => first_cycles = Some(sample.cycles),
                     Some(first) if sample.cycles > first => return Ok(sample.epoch),
                     Some(_) => {}
                 }
+            }
+            // Looked once more after the last sleep: a status that came during it counts.
+            if Instant::now() >= deadline {
+                break;
             }
             self.sleep_until_woken(deadline)?;
         }
@@ -398,9 +407,11 @@ impl Hand {
         }
     }
 
-    /// Sleeps until the daemon raises an event (a status, a verdict, …) or `deadline` passes.
+    /// Sleeps until the daemon raises an event (a status, a verdict, …) or `deadline` passes, or
+    /// for `MISSED_WAKE_UP_BOUND` at most: what the caller waits for is looked at again then even
+    /// if no event came.
     fn sleep_until_woken(&self, deadline: Instant) -> Result<(), ClientError> {
-        let left = deadline.saturating_duration_since(Instant::now());
+        let left = deadline.saturating_duration_since(Instant::now()).min(MISSED_WAKE_UP_BOUND);
         if !left.is_zero() {
             self.wake.timed_wait(|_| {}, left).map_err(ipc("waiting for the daemon"))?;
         }

@@ -71,9 +71,13 @@ impl Outlet {
 
     fn send(&mut self, message: impl Serialize, wall_ns: u64) -> Result<(), BridgeError> {
         self.seq += 1;
-        let json = serde_json::to_vec(&Stamped { seq: self.seq, wall_ns, message }).expect("a message is JSON");
-        self.publisher.put(self.format.encode(json)).wait().map_err(zenoh_error("put"))
+        self.publisher.put(stamped(self.format, self.seq, wall_ns, message)).wait().map_err(zenoh_error("put"))
     }
+}
+
+/// A message's bytes: stamped with its count and time, in `format`.
+fn stamped(format: MessageFormat, seq: u64, wall_ns: u64, message: impl Serialize) -> Vec<u8> {
+    format.encode(serde_json::to_vec(&Stamped { seq, wall_ns, message }).expect("a message is JSON"))
 }
 
 /// The daemon as the bridge reads it, and the keys it publishes it on.
@@ -156,10 +160,12 @@ struct Remote {
     last_heard: Instant,
 }
 
-/// The remote clients and the keys their refusals go out on.
+/// The remote clients, and the count of the refusals sent to them.
 struct Remotes {
     clients: HashMap<String, Remote>,
-    refused: HashMap<String, Outlet>,
+    /// Refusals are put on each client's key as they come (a publisher declared per name would
+    /// grow with every name a remote makes up); their `seq` counts all the bridge's refusals.
+    refusals_sent: u64,
     max_clients: usize,
     max_lease_ms: u32,
     format: MessageFormat,
@@ -184,7 +190,7 @@ impl Remotes {
     fn new(config: &BridgeConfig) -> Self {
         Self {
             clients: HashMap::new(),
-            refused: HashMap::new(),
+            refusals_sent: 0,
             max_clients: config.commands.max_clients,
             max_lease_ms: config.commands.max_lease_ms,
             format: config.message_format,
@@ -239,13 +245,14 @@ impl Remotes {
     fn publish(&mut self, session: &zenoh::Session, instance: &str, refusal: Refusal) -> Result<(), BridgeError> {
         let client = refusal.client.unwrap_or_else(|| "unknown".into());
         tracing::debug!(client, reason = refusal.reason, "remote command refused");
-        if !self.refused.contains_key(&client) {
-            let outlet = Outlet::new(session, keys::refused(instance, &client), self.format)?;
-            self.refused.insert(client.clone(), outlet);
-        }
-        let outlet = self.refused.get_mut(&client).expect("inserted above");
+        self.refusals_sent += 1;
         let wall_ns = (i128::from(softfinger_client::monotonic_ns()) + wall_offset_ns()).max(0) as u64;
-        outlet.send(json!({ "client": client, "reason": refusal.reason }), wall_ns)
+        let message = json!({ "client": client, "reason": refusal.reason });
+        session
+            .put(keys::refused(instance, &client), stamped(self.format, self.refusals_sent, wall_ns, message))
+            .encoding(self.format.encoding())
+            .wait()
+            .map_err(zenoh_error("put"))
     }
 
     /// The daemon's refusals of what the remote clients sent, as `(client, reason)`; a client whose

@@ -183,6 +183,10 @@ def _service(node: "iox2.Node", name: str) -> "iox2.ServiceBuilder":
     return node.service_builder(iox2.ServiceName.new(name))
 
 
+# The longest a wait sleeps on the daemon's events before it looks again (one status period).
+MISSED_WAKE_UP_BOUND_S = 0.1
+
+
 def connect(instance: Optional[str] = None, timeout_s: float = 1.0) -> "Hand":
     """Connects to the daemon of `instance` (default: $SOFTFINGER_INSTANCE, else "softfinger")."""
     return Hand(instance or os.environ.get("SOFTFINGER_INSTANCE", DEFAULT_INSTANCE), timeout_s)
@@ -241,13 +245,17 @@ class Hand:
         """A status newer than the kept one: only a live daemon publishes (every 100 ms)."""
         deadline = time.monotonic() + timeout_s
         first_cycles = None
-        while time.monotonic() < deadline:
+        while True:
             status = self._receive_status()
             if status is not None:
                 if first_cycles is None:
                     first_cycles = status.cycles
                 elif status.cycles > first_cycles:
                     return status
+                continue
+            # Looked once more after the last sleep: a status that came during it counts.
+            if time.monotonic() >= deadline:
+                break
             self._sleep_until_woken(deadline)
         if self._live_daemon():
             raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
@@ -296,8 +304,9 @@ class Hand:
             self._sleep_until_woken(deadline)
 
     def _sleep_until_woken(self, deadline: float) -> None:
-        """Sleeps until the daemon raises an event or `deadline` (time.monotonic) passes."""
-        left = deadline - time.monotonic()
+        """Sleeps until the daemon raises an event or `deadline` (time.monotonic) passes, or for
+        one status period at most: an event can be missed, and the caller looks again then."""
+        left = min(deadline - time.monotonic(), MISSED_WAKE_UP_BOUND_S)
         if left > 0:
             # Never a zero timeout: iceoryx2 would wait for ever on it.
             self._wake.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
