@@ -6,7 +6,7 @@
 #   - a telemetry subscriber that keeps up and one that never reads (client/examples/soak_subscribers.rs).
 # Every SOAK_SAMPLE_S (30) it samples the daemon's RSS, fds, threads, the instance's iceoryx2 files,
 # and from the status its overruns, dropped telemetry and refusals, into bench/out/soak.csv, then
-# plots bench/out/soak.png and checks the targets, comparing the last sample (once the churn's last
+# plots bench/out/soak.png and checks the targets, comparing the last sample (11 s after the churn's last
 # clients are gone) with the first (before the churn): fds and threads within 2 of it, iceoryx2 files
 # within 5, RSS within 5 % of the first sample under churn; 0 telemetry lost by
 # the subscriber that keeps up, 0 unexpected exit codes (0; 3 for a refusal; 137 for a kill), the
@@ -102,7 +102,7 @@ while [ $((SECONDS - start)) -lt "$duration" ]; do
   fi
 done
 wait $subscribers || true
-sleep 3  # the last clients end
+sleep 11  # the last clients end, and the daemon removes what the killed ones left (every 5 s)
 sample $((SECONDS - start))
 kill -9 $streamer 2>/dev/null || true
 wait $streamer 2>/dev/null || true
