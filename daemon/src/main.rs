@@ -286,8 +286,8 @@ fn run(
     if let Some(scenario) = scenario {
         let suffering: Vec<usize> = match finger {
             Some(name) => {
-                let named = config.finger(Some(name)).map_err(Failure::input)?;
-                vec![config.fingers.iter().position(|f| std::ptr::eq(f, named)).expect("found above")]
+                config.finger(Some(name)).map_err(Failure::input)?;
+                config.fingers.iter().position(|f| f.name == name).into_iter().collect()
             }
             None => (0..config.fingers.len()).collect(),
         };
