@@ -40,6 +40,7 @@ pub fn finger_schema() -> serde_json::Value {
         "z1_kpa",
         "z2_kpa_per_s",
         "e_hat_kpa_per_s",
+        "leak_ratio",
     ] {
         properties.insert(key.into(), number());
     }
@@ -98,6 +99,7 @@ pub struct FingerMessage<'a> {
     z1_kpa: f64,
     z2_kpa_per_s: f64,
     e_hat_kpa_per_s: f64,
+    leak_ratio: f64,
     k1: u8,
     k2: u8,
     mode: u8,
@@ -131,6 +133,7 @@ pub fn finger_message<'a>(sample: &Telemetry, f: &softfinger_shared::FingerTelem
         z1_kpa: f.z1_kpa,
         z2_kpa_per_s: f.z2_kpa_per_s,
         e_hat_kpa_per_s: f.e_hat_kpa_per_s,
+        leak_ratio: f.leak_ratio,
         k1: f.k1,
         k2: f.k2,
         mode: f.mode,

@@ -4,6 +4,7 @@
 
 use crate::config::{Config, ControllerKind, FingerConfig, PlantConfig, ShutdownValves};
 use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
+use crate::control::diagnosis::{Diagnosis, LeakLimits};
 use crate::control::finger_controller::{FingerController, PressureLaw};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{ReferenceShaper, ShaperParams};
@@ -176,6 +177,16 @@ impl FingerConfig {
         };
         let shaper = ReferenceShaper::new(self.angle_map(), finger, valves, b_hat, shaper_params, period_s);
         let periods = |ms: f64| (ms * 1e-3 / period_s).round() as usize;
+        let (delay_periods, min_on_periods) = (periods(m.valve_delay_ms), periods(m.valve_min_on_ms) as u32);
+        let prior = LearnedValves {
+            delay_periods,
+            gain: [1.0; 2],
+            min_on_periods,
+            // A minimum pulse longer than the delay is the coil's pick-up time: it delays the
+            // opening (not the closing) by the difference.
+            opening_lag_periods: min_on_periods.saturating_sub(delay_periods as u32),
+            noise_pa: 0.0,
+        };
         let pressure_law = match law {
             ControllerKind::AsmcEso => {
                 let gains = AsmcEsoGains {
@@ -192,16 +203,6 @@ impl FingerConfig {
                     noise_band_sigmas: g.noise_band_sigmas,
                     look_ahead_s: 0.5 * g.pulse_gap_ms * 1e-3,
                 };
-                let (delay_periods, min_on_periods) = (periods(m.valve_delay_ms), periods(m.valve_min_on_ms) as u32);
-                let prior = LearnedValves {
-                    delay_periods,
-                    gain: [1.0; 2],
-                    min_on_periods,
-                    // A minimum pulse longer than the delay is the coil's pick-up time: it delays
-                    // the opening (not the closing) by the difference.
-                    opening_lag_periods: min_on_periods.saturating_sub(delay_periods as u32),
-                    noise_pa: 0.0,
-                };
                 let limits = g.learn_valves.then(|| LearningLimits {
                     max_delay_periods: valve_learning::MAX_LAG,
                     max_min_on_periods: periods(g.max_learned_min_on_ms) as u32,
@@ -214,6 +215,10 @@ impl FingerConfig {
         };
         let pacing = Pacing { openings_per_s: g.max_openings_per_s, burst: g.opening_burst };
         let realiser = ValveRealiser::new(periods(m.valve_min_on_ms) as u32, pacing, period_s);
-        FingerController::new(self.angle_map(), shaper, pressure_law, realiser, kpa_to_pa(self.limits.max_pressure_kpa))
+        let d = &self.diagnosis;
+        let leak_limits = LeakLimits { warn: d.leak_warn, fault: d.leak_fault };
+        let diagnosis = Diagnosis::new(valves, b_hat, period_s, leak_limits);
+        let limit_pa = kpa_to_pa(self.limits.max_pressure_kpa);
+        FingerController::new(self.angle_map(), shaper, pressure_law, realiser, limit_pa, (diagnosis, prior))
     }
 }

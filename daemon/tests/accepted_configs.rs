@@ -126,6 +126,7 @@ fn runs_or_is_refused(text: &str) -> Result<(), TestCaseError> {
     let fingers = vec![LoopFinger {
         controller: finger.controller(period_s, finger.controller.law, config.supply.pressure_kpa),
         safe_action: finger.safe_action,
+        latch_diagnosis: finger.diagnosis.latch,
     }];
     let (mut hand, mut ports) = HandLoop::new(fingers, config.sim_hand(1), 1, 64);
     ports.commands[0].write(FingerCommand {

@@ -20,6 +20,7 @@ fn the_hand_loop_does_not_allocate_after_start() {
         .map(|f| LoopFinger {
             controller: f.controller(config.period_s(), ControllerKind::AsmcEso, 380.0),
             safe_action: SafeAction::Vent,
+            latch_diagnosis: true,
         })
         .collect();
     let (mut hand, mut ports) = HandLoop::new(controllers, config.sim_hand(0), 1, 64);

@@ -71,7 +71,11 @@ fn a_stalled_loop_is_stopped_by_the_supervisor_and_faults_every_finger() {
     let fingers = config
         .fingers
         .iter()
-        .map(|f| LoopFinger { controller: f.controller(period_s, f.controller.law, 380.0), safe_action: f.safe_action })
+        .map(|f| LoopFinger {
+            controller: f.controller(period_s, f.controller.law, 380.0),
+            safe_action: f.safe_action,
+            latch_diagnosis: f.diagnosis.latch,
+        })
         .collect();
     let stuck = Arc::new(AtomicBool::new(false));
     let backend = StallingHand { hand: config.sim_hand(1), stuck: Arc::clone(&stuck) };

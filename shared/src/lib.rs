@@ -7,7 +7,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Version of the payloads below; a receiver drops a payload of another version, and the daemon
 /// refuses a command of another version (`refusal::WRONG_VERSION`). Protocol 2: commands are
 /// requests on the request-response service `command`, stamped with the daemon's epoch.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 /// Most fingers one hand (one daemon) drives.
 pub const MAX_FINGERS: usize = 8;
 /// Bytes of a finger name (ASCII, NUL-padded).
@@ -249,6 +249,24 @@ bitflags::bitflags! {
         /// The backend refused a valve write (the GPIO ioctl failed): the bank tried to leave its
         /// lines at their shutdown values. Latched on every finger until cleared.
         const VALVE_WRITE_FAILED = 1 << 9;
+        /// An opening of K1 moved no air: K1 stuck closed, or no supply (where the pressure could
+        /// not tell them apart).
+        const K1_NO_FLOW = 1 << 10;
+        /// The pressure fell while K1 was open: the supply line is below the chamber.
+        const SUPPLY_LOST = 1 << 11;
+        /// An opening of K2 moved no air: K2 stuck closed (or K1 stuck open and filling as fast as
+        /// K2 vents).
+        const K2_NO_FLOW = 1 << 12;
+        /// Air came in with K1 closed: K1 stuck open.
+        const K1_STUCK_OPEN = 1 << 13;
+        /// Air left with both valves closed faster than twice the largest leak allowed: K2 stuck
+        /// open, or a tube off.
+        const K2_STUCK_OPEN = 1 << 14;
+        /// The estimated leak is above the finger's `diagnosis.leak_warn` (a warning: it does not
+        /// latch).
+        const LEAK_WARNING = 1 << 15;
+        /// The estimated leak is above the finger's `diagnosis.leak_fault`.
+        const LEAK = 1 << 16;
     }
 }
 
@@ -266,9 +284,26 @@ pub mod fault {
     pub const SENSOR_BAD_ZERO: u32 = Faults::SENSOR_BAD_ZERO.bits();
     pub const LOOP_STALLED: u32 = Faults::LOOP_STALLED.bits();
     pub const VALVE_WRITE_FAILED: u32 = Faults::VALVE_WRITE_FAILED.bits();
+    pub const K1_NO_FLOW: u32 = Faults::K1_NO_FLOW.bits();
+    pub const SUPPLY_LOST: u32 = Faults::SUPPLY_LOST.bits();
+    pub const K2_NO_FLOW: u32 = Faults::K2_NO_FLOW.bits();
+    pub const K1_STUCK_OPEN: u32 = Faults::K1_STUCK_OPEN.bits();
+    pub const K2_STUCK_OPEN: u32 = Faults::K2_STUCK_OPEN.bits();
+    pub const LEAK_WARNING: u32 = Faults::LEAK_WARNING.bits();
+    pub const LEAK: u32 = Faults::LEAK.bits();
+
+    /// The faults that hold a finger at its safe action until cleared (the others report a
+    /// moment: a pressure above the limit, a lease that ended, a leak worth a warning).
+    pub const LATCHING: u32 = Faults::all().bits() & !(OVER_PRESSURE | LEASE_EXPIRED | LEAK_WARNING);
+
+    /// The latched faults that a finger's safe state cannot show (a valve has to be opened, the
+    /// chamber pressurised): `clear-fault` clears them and the diagnosis tests again, latching
+    /// them anew within its detection time if their cause remains. The others stay latched while
+    /// their cause shows.
+    pub const RETESTED: u32 = LOOP_STALLED | VALVE_WRITE_FAILED | K1_NO_FLOW | SUPPLY_LOST | K2_STUCK_OPEN | LEAK;
 
     /// Each bit and its name, for logs and tools.
-    pub const NAMES: [(u32, &str); 10] = [
+    pub const NAMES: [(u32, &str); 17] = [
         (SENSOR_INVALID, "sensor invalid"),
         (OVER_PRESSURE, "over pressure"),
         (LEASE_EXPIRED, "lease expired"),
@@ -279,6 +314,13 @@ pub mod fault {
         (SENSOR_BAD_ZERO, "bad zero at start"),
         (LOOP_STALLED, "loop stalled"),
         (VALVE_WRITE_FAILED, "valve write failed"),
+        (K1_NO_FLOW, "K1 moves no air (stuck closed, or no supply)"),
+        (SUPPLY_LOST, "supply lost"),
+        (K2_NO_FLOW, "K2 moves no air (stuck closed)"),
+        (K1_STUCK_OPEN, "K1 stuck open"),
+        (K2_STUCK_OPEN, "K2 stuck open (or a tube off)"),
+        (LEAK_WARNING, "leak above leak_warn"),
+        (LEAK, "leak above leak_fault"),
     ];
 
     /// The names of the bits set in `flags`, joined by ", ".
@@ -314,6 +356,9 @@ pub struct FingerTelemetry {
     pub _reserved: u8,
     /// The simulated plant's true bending angle (NaN on hardware, where only the estimate exists).
     pub theta_true_deg: f64,
+    /// The estimated leak: its orifice conductance over K1's (NaN until the chamber has been
+    /// pressurised long enough to tell).
+    pub leak_ratio: f64,
 }
 
 /// Timing of the loop, per telemetry sample.
@@ -518,9 +563,9 @@ mod tests {
         assert_eq!(std::mem::size_of::<ConfigRequest>(), 8);
         assert_eq!(std::mem::size_of::<ConfigText>(), 8 + CONFIG_TEXT_LEN);
         assert_eq!(std::mem::size_of::<SetpointReply>(), 8 + 8 + 8 + 16 + REASON_LEN);
-        assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8 + 8);
+        assert_eq!(std::mem::size_of::<FingerTelemetry>(), 8 * 10 + 8 + 8 + 8);
         assert_eq!(std::mem::size_of::<LoopTiming>(), 32);
-        assert_eq!(std::mem::size_of::<Telemetry>(), 8 + 8 + 8 + 32 + MAX_FINGERS * 96);
+        assert_eq!(std::mem::size_of::<Telemetry>(), 8 + 8 + 8 + 32 + MAX_FINGERS * 104);
         assert_eq!(std::mem::size_of::<FingerStatus>(), 16 + 8 * 8 + 8);
         assert_eq!(std::mem::size_of::<Status>(), 8 + 8 * 6 + MAX_FINGERS * 88);
     }

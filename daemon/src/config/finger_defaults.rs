@@ -3,7 +3,7 @@
 
 use serde::Deserialize;
 
-use super::{CalibrationConfig, Config, ControllerConfig, LimitsConfig, ModelConfig, PlantOverrides};
+use super::{CalibrationConfig, Config, ControllerConfig, DiagnosisConfig, LimitsConfig, ModelConfig, PlantOverrides};
 use crate::rt::hand_loop::SafeAction;
 use crate::toml_input::{InputError, Source};
 
@@ -18,6 +18,7 @@ pub struct FingerDefaults {
     pub limits: Option<LimitsConfig>,
     pub model: Option<ModelConfig>,
     pub controller: Option<ControllerConfig>,
+    pub diagnosis: Option<DiagnosisConfig>,
     pub plant: Option<PlantOverrides>,
 }
 

@@ -113,6 +113,8 @@ pub struct FingerConfig {
     pub model: ModelConfig,
     #[serde(default)]
     pub controller: ControllerConfig,
+    #[serde(default)]
+    pub diagnosis: DiagnosisConfig,
     /// Its valve lines (hardware backend).
     pub valves: Option<ValvesConfig>,
     /// Its pressure sensor (hardware backend).
@@ -242,6 +244,26 @@ config_table! {
         max_learned_min_on_ms: f64 = 5.0, Range::Within(0.0, 100.0);
         /// Half-width of the baseline's hold band, kPa.
         hysteresis_band_kpa: f64 = 1.0, Range::AboveZero(1000.0);
+    }
+}
+
+config_table! {
+    /// `[finger.diagnosis]`: what the loop reports of the finger's valves, supply and leak.
+    pub struct DiagnosisConfig {
+        /// Latch what the diagnosis finds (valves, supply, leak above `leak_fault`): the finger goes
+        /// to its safe action until cleared, and with K1 stuck open it vents whatever its safe
+        /// action. False reports the findings in telemetry and status without acting on them: on
+        /// rigs that depart from their model in several ways at once the diagnosis still raises
+        /// false alarms (README, "Diagnosis").
+        latch: bool = false, Range::Any;
+        /// A leak estimated above this orifice conductance, as a fraction of K1's
+        /// (`model.valve_conductance`), shows as a warning (`leak above leak_warn`, not latched).
+        leak_warn: f64 = 0.1, Range::Within(0.0, 10.0);
+        /// A leak estimated above this, as a fraction of K1's conductance, is a fault (`leak above
+        /// leak_fault`): the finger goes to its safe action until cleared. Also the largest leak the
+        /// valve diagnosis allows for: a faster fall with both valves closed is K2 stuck open. At
+        /// least `leak_warn`.
+        leak_fault: f64 = 0.3, Range::Within(0.0, 10.0);
     }
 }
 

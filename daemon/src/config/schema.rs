@@ -171,9 +171,10 @@ fn shown(value: &toml::Value) -> String {
 
 /// The reference tables of `config/README.md`, each after the heading that starts with its section
 /// (`## `[loop]`` …); the hardware tables are written by hand.
-pub fn reference_tables() -> [(&'static str, String); 7] {
+pub fn reference_tables() -> [(&'static str, String); 8] {
     use super::{
-        CalibrationConfig, ControllerConfig, LimitsConfig, LoopConfig, ModelConfig, PlantConfig, SupplyConfig,
+        CalibrationConfig, ControllerConfig, DiagnosisConfig, LimitsConfig, LoopConfig, ModelConfig, PlantConfig,
+        SupplyConfig,
     };
     [
         ("## `[loop]`", reference_table::<LoopConfig>(LoopConfig::KEYS)),
@@ -183,6 +184,7 @@ pub fn reference_tables() -> [(&'static str, String); 7] {
         ("### `[finger.limits]`", reference_table::<LimitsConfig>(LimitsConfig::KEYS)),
         ("### `[finger.model]`", reference_table::<ModelConfig>(ModelConfig::KEYS)),
         ("### `[finger.controller]`", reference_table::<ControllerConfig>(ControllerConfig::KEYS)),
+        ("### `[finger.diagnosis]`", reference_table::<DiagnosisConfig>(DiagnosisConfig::KEYS)),
     ]
 }
 

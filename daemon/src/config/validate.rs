@@ -74,6 +74,9 @@ impl FingerConfig {
         self.limits.check_ranges(&|key| format!("{at}.limits.{key}"))?;
         self.model.check_ranges(&|key| format!("{at}.model.{key}"))?;
         self.controller.check_ranges(&|key| format!("{at}.controller.{key}"))?;
+        self.diagnosis.check_ranges(&|key| format!("{at}.diagnosis.{key}"))?;
+        let d = &self.diagnosis;
+        within(format!("{at}.diagnosis.leak_fault"), d.leak_fault, d.leak_warn, 10.0)?;
         let c = &self.calibration;
         let map = AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa)
             .map_err(|e| (format!("{at}.calibration"), e.to_string()))?;

@@ -7,15 +7,14 @@
 //! pressure), so z1 estimates the pressure now; the commands still in flight are then integrated to
 //! predict the pressure when the new command takes effect, and the sliding variable is taken there.
 
+use crate::control::command_history::CommandHistory;
+pub use crate::control::command_history::MAX_DELAY_PERIODS;
 use crate::control::eso::Eso;
 use crate::control::reference::Reference;
-use crate::control::valve_learning::{LearnedValves, LearningLimits, ValveLearning, delivers};
+use crate::control::valve_learning::{LearnedValves, LearningLimits, ValveLearning};
 use crate::control::valve_realiser::{HoldBand, ValveRealiser};
 use crate::interface::ValveCommand;
 use crate::model::valve_flow::ValvePair;
-
-/// The longest valve delay the controller compensates, in control periods.
-pub const MAX_DELAY_PERIODS: usize = 64;
 
 /// Gains of the ASMC-ESO law, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,10 +67,8 @@ pub struct AsmcEso {
     /// What the controller believes of its valves: the model's values, or what it has learned.
     valves_known: LearnedValves,
     learning: Option<ValveLearning>,
-    /// The last MAX_DELAY_PERIODS + 1 commands, each with for how many periods (itself included)
-    /// it had then been issued; `history[newest]` is the latest.
-    history: [(ValveCommand, u32); MAX_DELAY_PERIODS + 1],
-    newest: usize,
+    /// The commands of the last periods.
+    history: CommandHistory,
     last_measurement: Option<f64>,
     e_hat: f64,
     sliding: f64,
@@ -98,8 +95,7 @@ impl AsmcEso {
             period_s,
             valves_known: prior,
             learning: learning.map(|limits| ValveLearning::new(prior, limits)),
-            history: [(ValveCommand::Hold, 0); MAX_DELAY_PERIODS + 1],
-            newest: 0,
+            history: CommandHistory::default(),
             last_measurement: None,
             e_hat: 0.0,
             sliding: 0.0,
@@ -110,7 +106,7 @@ impl AsmcEso {
     /// What was learned of the valves is kept.
     pub fn reset(&mut self) {
         self.last_measurement = None;
-        self.history = [(ValveCommand::Hold, 0); MAX_DELAY_PERIODS + 1];
+        self.history.clear();
         self.e_hat = 0.0;
         if let Some(learning) = self.learning.as_mut() {
             learning.restart();
@@ -136,13 +132,7 @@ impl AsmcEso {
     /// commanded for less than the valve's pick-up time beyond its delay has not reached the
     /// chamber yet.
     fn delivered(&self, age: usize) -> ValveCommand {
-        let (command, run) = self.history[(self.newest + MAX_DELAY_PERIODS + 1 - age) % (MAX_DELAY_PERIODS + 1)];
-        let known = self.valves_known;
-        if command == ValveCommand::Hold || delivers(run, known.opening_lag_periods) {
-            command
-        } else {
-            ValveCommand::Hold
-        }
+        self.history.delivered(age, self.valves_known.opening_lag_periods)
     }
 
     /// Mass flow into the chamber that a command delivers at a gauge pressure, as the controller
@@ -201,9 +191,7 @@ impl AsmcEso {
             lead_vent_pa: (-lead).max(0.0),
         };
         let command = realiser.realise(rate_wanted, g.sliding_gain, fill_rate, vent_rate, band, h);
-        let (last, run) = self.history[self.newest];
-        self.newest = (self.newest + 1) % (MAX_DELAY_PERIODS + 1);
-        self.history[self.newest] = (command, if command == last { run.saturating_add(1) } else { 1 });
+        self.history.push(command);
         if let Some(learning) = self.learning.as_mut() {
             // The model's increments per period, before any learned gain: the learning measures it.
             let p = self.eso.z1.max(0.0);

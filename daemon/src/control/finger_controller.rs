@@ -1,8 +1,10 @@
 //! The whole controller of one finger: reference shaping, the pressure law (ASMC-ESO or the
 //! hysteresis baseline), valve realisation, and the safety overrides that no law can bypass: a
 //! measurement that is not a finite number, or a pressure above the finger's limit, vents the finger.
+//! Every period, whatever the finger does, the diagnosis reads the pressure against the command.
 
 use crate::control::asmc_eso::{AsmcEso, AsmcEsoState};
+use crate::control::diagnosis::{Diagnosis, Findings};
 use crate::control::hysteresis::Hysteresis;
 use crate::control::reference::{Reference, ReferenceShaper};
 use crate::control::valve_learning::LearnedValves;
@@ -38,6 +40,8 @@ pub struct ControlOutput {
     /// Observer and adaptation state (zero for the hysteresis law).
     pub law: AsmcEsoState,
     pub safety: Override,
+    /// What the diagnosis finds of valves, supply and leak.
+    pub diagnosis: Findings,
 }
 
 #[derive(Clone, Debug)]
@@ -47,6 +51,9 @@ pub struct FingerController {
     law: PressureLaw,
     realiser: ValveRealiser,
     pressure_limit_pa: f64,
+    diagnosis: Diagnosis,
+    /// What the model says of the valves, for the diagnosis of a law that does not learn them.
+    valves_prior: LearnedValves,
     /// Set while the finger is vented by an override or on request: the next tracking period plans
     /// again from where the finger is.
     replan: bool,
@@ -59,8 +66,20 @@ impl FingerController {
         law: PressureLaw,
         realiser: ValveRealiser,
         pressure_limit_pa: f64,
+        (diagnosis, valves_prior): (Diagnosis, LearnedValves),
     ) -> Self {
-        Self { map, shaper, law, realiser, pressure_limit_pa, replan: false }
+        Self { map, shaper, law, realiser, pressure_limit_pa, diagnosis, valves_prior, replan: false }
+    }
+
+    /// Forgets the diagnosis's evidence (its faults were cleared: it tests again).
+    pub fn restart_diagnosis(&mut self) {
+        self.diagnosis.restart();
+    }
+
+    /// The diagnosis of the period that issued `command`.
+    fn diagnose(&mut self, measured_pa: f64, command: ValveCommand) -> Findings {
+        let known = self.valves_known().unwrap_or(self.valves_prior);
+        self.diagnosis.step(measured_pa, command, &known)
     }
 
     /// The angle setpoint (rad), computed by its source at `stamp_s`. Limits are checked where
@@ -100,14 +119,16 @@ impl FingerController {
         let command = self.realiser.force(ValveCommand::Vent);
         let estimated_angle = if measured_pa.is_finite() { self.map.angle(measured_pa) } else { f64::NAN };
         let reference = Reference::default();
-        ControlOutput { command, reference, estimated_angle, ..ControlOutput::default() }
+        let diagnosis = self.diagnose(measured_pa, command);
+        ControlOutput { command, reference, estimated_angle, diagnosis, ..ControlOutput::default() }
     }
 
     /// One period holding the chamber's air (both valves closed) on request.
     pub fn hold(&mut self, measured_pa: f64) -> ControlOutput {
         self.replan = true;
         let command = self.realiser.force(ValveCommand::Hold);
-        ControlOutput { command, estimated_angle: self.map.angle(measured_pa), ..ControlOutput::default() }
+        let diagnosis = self.diagnose(measured_pa, command);
+        ControlOutput { command, estimated_angle: self.map.angle(measured_pa), diagnosis, ..ControlOutput::default() }
     }
 
     /// One control period with the measured gauge pressure (Pa).
@@ -145,6 +166,7 @@ impl FingerController {
                 (command, AsmcEsoState::default(), measured_pa)
             }
         };
-        ControlOutput { command, reference, estimated_angle: self.map.angle(estimate_pa), law, safety }
+        let diagnosis = self.diagnose(measured_pa, command);
+        ControlOutput { command, reference, estimated_angle: self.map.angle(estimate_pa), law, safety, diagnosis }
     }
 }

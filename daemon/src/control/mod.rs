@@ -2,6 +2,8 @@
 //! logging; time and measurements come in as arguments.
 
 pub mod asmc_eso;
+pub mod command_history;
+pub mod diagnosis;
 pub mod eso;
 pub mod finger_controller;
 pub mod hysteresis;

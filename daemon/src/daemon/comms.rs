@@ -490,7 +490,7 @@ fn forward_telemetry(ports: &Ports, hand: &mut Hand<'_>, seen: &mut Seen, counte
             *finger_faults |= fault::LOOP_STALLED;
         }
     }
-    const LATCHING: u32 = fault::SENSOR_INVALID | fault::LOOP_STALLED | fault::VALVE_WRITE_FAILED;
+    const LATCHING: u32 = fault::LATCHING;
     while let Some(sample) = hand.loop_ports.telemetry.pop() {
         for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
             let f = &sample.finger[i];

@@ -122,6 +122,7 @@ fn serve<B: Backend + Send + 'static>(
         .map(|f| LoopFinger {
             controller: f.controller(period_s, f.controller.law, supply),
             safe_action: f.safe_action,
+            latch_diagnosis: f.diagnosis.latch,
         })
         .collect();
     let (hand, mut loop_ports) =

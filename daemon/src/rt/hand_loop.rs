@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use crossbeam::queue::ArrayQueue;
-use softfinger_shared::{Faults, FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSION, Telemetry, mode};
+use softfinger_shared::{Faults, FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSION, Telemetry, fault, mode};
 use triple_buffer::{Input, Output, triple_buffer};
 
 use crate::control::finger_controller::{FingerController, Override};
@@ -44,6 +44,8 @@ pub enum SafeAction {
 pub struct LoopFinger {
     pub controller: FingerController,
     pub safe_action: SafeAction,
+    /// Whether the diagnosis's findings latch (else they are only reported).
+    pub latch_diagnosis: bool,
 }
 
 /// What the comms thread asks of one finger.
@@ -72,10 +74,15 @@ pub struct LoopPorts {
 struct FingerSlot {
     controller: FingerController,
     safe_action: SafeAction,
+    latch_diagnosis: bool,
     commands: Output<FingerCommand>,
     cleared: u64,
     /// The faults that hold the finger at its safe action until cleared.
     latched: Faults,
+    /// What the diagnosis found in the last cycle: a clear leaves those latched whose cause the
+    /// safe state shows (a sensor fault needs no such memory: an invalid reading latches again in
+    /// the very cycle).
+    present: Faults,
 }
 
 /// The control cycle of one hand.
@@ -109,9 +116,11 @@ impl<B: Backend> HandLoop<B> {
                 FingerSlot {
                     controller: finger.controller,
                     safe_action: finger.safe_action,
+                    latch_diagnosis: finger.latch_diagnosis,
                     commands: output,
                     cleared: 0,
                     latched: Faults::empty(),
+                    present: Faults::empty(),
                 }
             })
             .collect();
@@ -228,8 +237,11 @@ impl FingerSlot {
     fn cycle(&mut self, now_ns: u64, measured_pa: f64, sensor_faults: Faults) -> (ValveCommand, FingerTelemetry) {
         let command = *self.commands.read();
         if command.clear_faults != self.cleared {
+            // Clear what has gone: a fault whose cause still showed stays; those the safe state
+            // cannot show go, and the diagnosis tests for them again.
             self.cleared = command.clear_faults;
-            self.latched = Faults::empty();
+            self.latched &= self.present - Faults::from_bits_retain(fault::RETESTED);
+            self.controller.restart_diagnosis();
         }
         let lapsed = command.lease_until_ns != 0 && now_ns >= command.lease_until_ns;
         let faulted = !self.latched.is_empty() || !measured_pa.is_finite();
@@ -238,7 +250,10 @@ impl FingerSlot {
             Target::Angle(_) if lapsed => Target::SafeAction,
             target => target,
         };
-        let holding = target == Target::SafeAction && self.safe_action == SafeAction::Hold;
+        // With K1 stuck open, closing K2 as well would let the supply fill the finger: it vents.
+        let holding = target == Target::SafeAction
+            && self.safe_action == SafeAction::Hold
+            && !self.latched.contains(Faults::K1_STUCK_OPEN);
         let stamp_s = command.stamp_ns as f64 * 1e-9;
         let mut out = match target {
             Target::Angle(angle) => {
@@ -255,7 +270,12 @@ impl FingerSlot {
         if !measured_pa.is_finite() {
             out.safety = Override::InvalidMeasurement;
         }
-        let mut flags = self.latched;
+        let found = out.diagnosis.faults;
+        self.present = found;
+        if self.latch_diagnosis {
+            self.latched |= found & Faults::from_bits_retain(fault::LATCHING);
+        }
+        let mut flags = self.latched | found;
         match out.safety {
             Override::InvalidMeasurement => {
                 let sensor = Faults::SENSOR_INVALID | sensor_faults;
@@ -296,6 +316,7 @@ impl FingerSlot {
             k2: valve.k2().into(),
             _reserved: 0,
             theta_true_deg: f64::NAN,
+            leak_ratio: out.diagnosis.leak_ratio,
         };
         (valve, report)
     }
@@ -307,7 +328,6 @@ mod tests {
     use crate::config::{Config, ControllerKind, SIM_CONFIG};
     use crate::interface::{HardwareError, PressureInputs, ValveBank};
     use crate::sim::plant::{FingerPlant, SimHand};
-    use softfinger_shared::fault;
 
     const PERIOD_NS: u64 = 200_000;
 
@@ -364,6 +384,7 @@ mod tests {
             .map(|_| LoopFinger {
                 controller: finger.controller(config.period_s(), ControllerKind::AsmcEso, 380.0),
                 safe_action,
+                latch_diagnosis: true,
             })
             .collect();
         let plants = (0..fingers).map(|i| FingerPlant::new(config.plant_params(finger, 380.0), i as u64)).collect();
@@ -518,6 +539,43 @@ mod tests {
         let t = run(&mut hand, &ports, 5001, 3000);
         assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0), "cleared, it tracks again");
         assert!((hand.backend.hand.finger(0).angle().to_degrees() - 30.0).abs() < 0.3);
+    }
+
+    #[test]
+    fn a_valve_that_moves_no_air_latches_and_a_clear_tests_it_again() {
+        use crate::sim::plant::{PlantEvent, PlantFault};
+        let (mut hand, mut ports) = rig(1, 16);
+        ports.commands[0].write(angle_command(30.0, 0));
+        let t = run(&mut hand, &ports, 0, 5000);
+        assert_eq!((t.finger[0].mode, t.finger[0].faults), (mode::TRACKING, 0), "a healthy finger: no finding");
+        assert!(t.finger[0].leak_ratio.abs() < 0.02, "no leak: {}", t.finger[0].leak_ratio);
+        hand.backend.hand.finger_mut(0).suffer(PlantEvent::Fault(PlantFault::K1Stuck(false)));
+        ports.commands[0].write(angle_command(40.0, 0));
+        // Found within 20 ms (100 periods) of the first command K1 fails to carry out.
+        let t = run(&mut hand, &ports, 5000, 100);
+        assert_eq!(t.finger[0].mode, mode::FAULTED);
+        assert_ne!(t.finger[0].faults & fault::K1_NO_FLOW, 0, "{}", fault::describe(t.finger[0].faults));
+        assert_eq!((t.finger[0].k1, t.finger[0].k2), (0, 1), "vented");
+        // The safe state cannot show a valve that moves no air: a clear clears it, and the first
+        // opening finds it again.
+        ports.commands[0].write(FingerCommand { clear_faults: 1, ..angle_command(40.0, 0) });
+        let t = run(&mut hand, &ports, 5100, 1);
+        assert_eq!(t.finger[0].mode, mode::TRACKING, "cleared: {}", fault::describe(t.finger[0].faults));
+        let t = run(&mut hand, &ports, 5101, 200);
+        assert_ne!(t.finger[0].faults & fault::K1_NO_FLOW, 0, "found again");
+        assert_eq!(t.finger[0].mode, mode::FAULTED);
+    }
+
+    #[test]
+    fn a_stuck_open_k1_vents_a_finger_whose_safe_action_is_hold() {
+        use crate::sim::plant::{PlantEvent, PlantFault};
+        let (mut hand, mut ports) = rig_with(1, 16, SafeAction::Hold);
+        ports.commands[0].write(angle_command(30.0, 0));
+        run(&mut hand, &ports, 0, 5000);
+        hand.backend.hand.finger_mut(0).suffer(PlantEvent::Fault(PlantFault::K1Stuck(true)));
+        let t = run(&mut hand, &ports, 5000, 100);
+        assert_ne!(t.finger[0].faults & fault::K1_STUCK_OPEN, 0, "{}", fault::describe(t.finger[0].faults));
+        assert_eq!((t.finger[0].mode, t.finger[0].k1, t.finger[0].k2), (mode::FAULTED, 0, 1), "vents, not holds");
     }
 
     #[test]

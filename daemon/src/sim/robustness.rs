@@ -161,6 +161,8 @@ pub struct Figures {
     pub sine_rms_error_deg: f64,
     pub sine_openings_per_s: f64,
     pub leak_error_deg: f64,
+    /// Every fault bit the diagnosis found in any period of any run (a healthy plant: none).
+    pub diagnosis_faults: u32,
 }
 
 /// Both laws on one plant.
@@ -184,12 +186,16 @@ pub fn figures(config: &Config, plant: &Variation, law: ControllerKind, seeds: &
     let [step, sine, leak] = scenarios(plant.leak_ratio());
     let finger = &config.fingers[0];
     let supply_kpa = plant.supply_kpa();
+    let faults = std::sync::atomic::AtomicU32::new(0);
     let run = |scenario: &Scenario| -> Vec<Metrics> {
         seeds
             .iter()
             .map(|&seed| {
                 let setup = Setup { config, finger, law, supply_kpa, seed };
-                metrics::compute(&runner::run_collect(&setup, scenario).0, scenario)
+                let rows = runner::run_collect(&setup, scenario).0;
+                let found = rows.iter().fold(0, |all, row| all | row.faults);
+                faults.fetch_or(found, std::sync::atomic::Ordering::Relaxed);
+                metrics::compute(&rows, scenario)
             })
             .collect()
     };
@@ -203,6 +209,7 @@ pub fn figures(config: &Config, plant: &Variation, law: ControllerKind, seeds: &
         sine_rms_error_deg: figure(&sine_runs, |m| m.sine_rms_error_deg),
         sine_openings_per_s: figure(&sine_runs, openings_per_s),
         leak_error_deg: figure(&leak_runs, |m| m.steady_error_deg),
+        diagnosis_faults: faults.into_inner(),
     }
 }
 
@@ -263,6 +270,9 @@ pub fn check(result: &PlantResult) -> Vec<String> {
     at_most("steady error vs baseline", o.steady_error_deg, b.steady_error_deg);
     at_most("sine RMS vs baseline", o.sine_rms_error_deg, b.sine_rms_error_deg);
     at_most("leak error vs baseline", o.leak_error_deg, b.leak_error_deg);
+    if o.diagnosis_faults != 0 {
+        misses.push(format!("false alarm: {}", softfinger_shared::fault::describe(o.diagnosis_faults)));
+    }
     misses
 }
 

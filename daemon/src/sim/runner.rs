@@ -48,6 +48,11 @@ pub struct Row {
     pub e_hat_kpa_per_s: f64,
     /// 0 none, 1 invalid measurement, 2 over-pressure.
     pub safety: u8,
+    /// The diagnosis's estimate of the leak: orifice conductance over K1's (empty until known).
+    pub leak_ratio: f64,
+    /// The fault bits the diagnosis finds this period (`fault` of the IPC protocol; the simulator
+    /// reports them and runs on).
+    pub faults: u32,
 }
 
 /// Totals of a run.
@@ -103,6 +108,8 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
                 Override::InvalidMeasurement => 1,
                 Override::OverPressure => 2,
             },
+            leak_ratio: out.diagnosis.leak_ratio,
+            faults: out.diagnosis.faults.bits(),
         });
         hand.advance(period);
     }

@@ -191,6 +191,7 @@ fn a_sensor_fault_vents_its_finger_on_the_lines() {
         .map(|f| LoopFinger {
             controller: f.controller(config.period_s(), f.controller.law, config.supply.pressure_kpa),
             safe_action: f.safe_action,
+            latch_diagnosis: f.diagnosis.latch,
         })
         .collect();
     let (mut hand, mut ports) = HandLoop::new(fingers, backend, 1, 64);

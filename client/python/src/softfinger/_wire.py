@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import ctypes
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 MAX_FINGERS = 8
 NAME_LEN = 16
 REASON_LEN = 96
@@ -74,7 +74,7 @@ class SetpointReply(ctypes.Structure):
 
 
 class FingerTelemetry(ctypes.Structure):
-    """One finger in one telemetry sample (96 bytes)."""
+    """One finger in one telemetry sample (104 bytes)."""
 
     _fields_ = [
         ("setpoint_deg", ctypes.c_double),
@@ -93,6 +93,7 @@ class FingerTelemetry(ctypes.Structure):
         ("k2", ctypes.c_uint8),
         ("_reserved", ctypes.c_uint8),
         ("theta_true_deg", ctypes.c_double),
+        ("leak_ratio", ctypes.c_double),
     ]
 
 
@@ -108,7 +109,7 @@ class LoopTiming(ctypes.Structure):
 
 
 class Telemetry(ctypes.Structure):
-    """One sample of the whole hand (824 bytes)."""
+    """One sample of the whole hand (888 bytes)."""
 
     _fields_ = [
         ("version", ctypes.c_uint16),
@@ -193,4 +194,4 @@ class ConfigText(ctypes.Structure):
         return "softfinger::ConfigText"
 
 
-SIZES = {ConfigRequest: 8, ConfigText: 8 + CONFIG_TEXT_LEN, Setpoint: 72, SetpointReply: 136, FingerTelemetry: 96, Telemetry: 824, FingerStatus: 88, Status: 760}
+SIZES = {ConfigRequest: 8, ConfigText: 8 + CONFIG_TEXT_LEN, Setpoint: 72, SetpointReply: 136, FingerTelemetry: 104, Telemetry: 888, FingerStatus: 88, Status: 760}

@@ -78,6 +78,13 @@ FAULT_NAMES = {
     1 << 7: "bad zero at start",
     1 << 8: "loop stalled",
     1 << 9: "valve write failed",
+    1 << 10: "K1 moves no air (stuck closed, or no supply)",
+    1 << 11: "supply lost",
+    1 << 12: "K2 moves no air (stuck closed)",
+    1 << 13: "K1 stuck open",
+    1 << 14: "K2 stuck open (or a tube off)",
+    1 << 15: "leak above leak_warn",
+    1 << 16: "leak above leak_fault",
 }
 LEASE_EXPIRED = 1 << 2
 

@@ -308,7 +308,7 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
 
 /// The CSV columns of `record`: the finger, then the simulate CSV's columns that a real hand has,
 /// and the simulated plant's true angle (NaN on hardware).
-const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle,theta_true_deg";
+const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle,theta_true_deg,leak_ratio";
 
 pub(crate) type TelemetrySubscriber =
     iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
@@ -364,6 +364,7 @@ fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), Cli
                         faults: f.faults,
                         cycle: sample.cycle,
                         theta_true_deg: f.theta_true_deg,
+                        leak_ratio: f.leak_ratio,
                     })
                     .map_err(io)?;
                 rows += 1;
@@ -404,6 +405,7 @@ struct RecordRow<'a> {
     faults: u32,
     cycle: u64,
     theta_true_deg: f64,
+    leak_ratio: f64,
 }
 
 /// The telemetry samples received and, from the gaps in their cycle numbers, those lost: samples

@@ -1,0 +1,313 @@
+//! What is wrong with a finger's pneumatics, from its pressure and the valve commands that reached
+//! it, every period:
+//! Each valve's evidence is a sum over the last `EVIDENCE_MEMORY_S` (an exponential memory).
+//! - **A valve that moves no air.** While an opening of K1 (or K2) reaches the chamber, and for a
+//!   short tail after it (a valve slower than believed), and while no opening of the other valve
+//!   can still be on its way, the measured change is compared with what
+//!   the model's valve would have moved. Once the model's share is worth more than the noise, a
+//!   change below a quarter of it is a valve that does not open (K1: or a supply that is gone). A
+//!   pressure that *fell* while K1 was open, clearly and by more than the largest leak allowed, is a
+//!   supply that is gone: only a supply line below the chamber takes air back through K1.
+//! - **A valve stuck open.** While no opening has been commanded for the valve delay plus that
+//!   tail, both valves are closed: a pressure that rises then can only come through K1, and one
+//!   that falls faster than twice the largest leak allowed (and by a quarter of what K2 would
+//!   vent) is K2 open or a tube off. A pressure that rose while only K2 was open is K1 too. An
+//!   estimated leak of half K2's conductance or more is K2 open too (or a tube off): with K2 stuck
+//!   open the controller keeps K1 open and the valves seldom rest.
+//! - **The leak**, as an orifice conductance to atmosphere relative to K1's: a mass balance over
+//!   the periods above `LEAK_MIN_PRESSURE_PA`, what the valves delivered (the model times the learned
+//!   gain) less what the pressure shows, over what an orifice of K1's size would drain, with an
+//!   exponential memory of `LEAK_MEMORY_S`. K2's flow is taken as the model's times K1's learned
+//!   gain: what the two share (chamber volume, temperature) is learned through K1, which makes up
+//!   the leak and opens the more; K2's own learned gain, fitted on a few short vents, is the less
+//!   certain.
+//!
+//! The verdicts are what the evidence shows now; the hand loop latches them. Plain numbers, no
+//! allocation, no clock: time is counted in control periods.
+
+use softfinger_shared::Faults;
+
+use crate::control::command_history::{CommandHistory, MAX_DELAY_PERIODS};
+use crate::control::valve_learning::LearnedValves;
+use crate::interface::ValveCommand;
+use crate::model::leak::Leaks;
+use crate::model::valve_flow::ValvePair;
+
+/// A valve's evidence covers about this long of its openings, s.
+const EVIDENCE_MEMORY_S: f64 = 0.02;
+/// After an opening's believed end, the pressure still counts as its effect for this long (a valve
+/// slower than the model), s; no rest begins before it has passed.
+const TAIL_S: f64 = 0.0025;
+/// The evidence decides once the model's share is worth this much,
+const INFORMATIVE_PA: f64 = 5e3;
+/// plus this many standard deviations of the measurement's noise.
+const INFORMATIVE_SIGMAS: f64 = 12.0;
+/// An opening that moved less than this fraction of the model's share moved no air.
+const NO_FLOW_RATIO: f64 = 0.25;
+/// A pressure change beyond `NOTICEABLE_PA` plus this many standard deviations of the noise is a
+/// valve's doing, not the sensor's.
+const NOTICEABLE_SIGMAS: f64 = 8.0;
+const NOTICEABLE_PA: f64 = 5e3;
+/// A leak of this fraction of K2's conductance or more is K2 open, or a tube off.
+const OPEN_K2_LEAK: f64 = 0.5;
+/// The leak estimate's memory, s.
+const LEAK_MEMORY_S: f64 = 0.15;
+/// Periods below this gauge pressure say nothing of a leak, Pa.
+const LEAK_MIN_PRESSURE_PA: f64 = 20e3;
+/// The leak estimate is known once an orifice of K1's size would have drained this much over its
+/// memory, Pa.
+const LEAK_EVIDENCE_PA: f64 = 50e3;
+
+/// The faults of valves and supply, which the leak balance cannot see past.
+const VALVE_FAULTS: Faults = Faults::K1_NO_FLOW
+    .union(Faults::SUPPLY_LOST)
+    .union(Faults::K2_NO_FLOW)
+    .union(Faults::K1_STUCK_OPEN)
+    .union(Faults::K2_STUCK_OPEN);
+
+/// The leak sizes the diagnosis reports, as fractions of K1's conductance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LeakLimits {
+    /// A warning above this.
+    pub warn: f64,
+    /// A fault above this; also the largest leak that a fast fall of the pressure is told apart
+    /// from.
+    pub fault: f64,
+}
+
+/// What one period's diagnosis found.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Findings {
+    /// The faults the evidence shows now.
+    pub faults: Faults,
+    /// The estimated leak conductance over K1's (NaN until the pressure has been high enough for
+    /// long enough to tell).
+    pub leak_ratio: f64,
+}
+
+/// Decayed sums over the periods an opening of one valve reached the chamber, or its tail.
+#[derive(Clone, Copy, Debug, Default)]
+struct Opening {
+    /// What the model's valve would have moved, Pa (positive).
+    expected: f64,
+    /// What the pressure moved in the valve's direction, Pa.
+    moved: f64,
+    /// What the largest leak allowed would have drained meanwhile, Pa.
+    leak_bound: f64,
+}
+
+/// Decayed sums over the periods both valves were closed.
+#[derive(Clone, Copy, Debug, Default)]
+struct Rest {
+    /// What the pressure moved, Pa (up is positive).
+    moved: f64,
+    /// What an open K1 would have filled, and an open K2 vented, Pa (positive).
+    fill_scale: f64,
+    vent_scale: f64,
+    leak_bound: f64,
+}
+
+/// The diagnosis of one finger.
+#[derive(Clone, Debug)]
+pub struct Diagnosis {
+    valves: ValvePair,
+    b_hat: f64,
+    period_s: f64,
+    leak_limits: LeakLimits,
+    keep_evidence: f64,
+    keep_leak: f64,
+    tail_periods: u32,
+    history: CommandHistory,
+    last_pa: Option<f64>,
+    /// The last valve whose opening reached the chamber, and the periods since it did.
+    last_delivered: ValveCommand,
+    since_delivered: u32,
+    /// Periods since an opening of K1, and of K2, was last issued.
+    since_fill_issued: u32,
+    since_vent_issued: u32,
+    fill: Opening,
+    vent: Opening,
+    rest: Rest,
+    /// The leak balance: delivered less measured, and a K1-sized orifice's drain, Pa.
+    leak_balance: f64,
+    leak_scale: f64,
+}
+
+impl Diagnosis {
+    /// The diagnosis for a finger whose controller models its valves as `valves` with b̂ = k·R·T/V0,
+    /// at a control period.
+    pub fn new(valves: ValvePair, b_hat: f64, period_s: f64, leak_limits: LeakLimits) -> Self {
+        let keep = |memory_s: f64| 1.0 - (period_s / memory_s).min(1.0);
+        Self {
+            valves,
+            b_hat,
+            period_s,
+            leak_limits,
+            keep_evidence: keep(EVIDENCE_MEMORY_S),
+            keep_leak: keep(LEAK_MEMORY_S),
+            tail_periods: (TAIL_S / period_s).ceil() as u32,
+            history: CommandHistory::default(),
+            last_pa: None,
+            last_delivered: ValveCommand::Hold,
+            since_delivered: u32::MAX,
+            since_fill_issued: u32::MAX,
+            since_vent_issued: u32::MAX,
+            fill: Opening::default(),
+            vent: Opening::default(),
+            rest: Rest::default(),
+            leak_balance: 0.0,
+            leak_scale: 0.0,
+        }
+    }
+
+    /// Forgets the evidence of valves and leak (a fault cleared: test again from here).
+    pub fn restart(&mut self) {
+        *self = Self::new(self.valves, self.b_hat, self.period_s, self.leak_limits);
+    }
+
+    /// One period: the measured gauge pressure (Pa), the command issued this period, and what is
+    /// known of the valves (delay, opening lag, gains, noise).
+    pub fn step(&mut self, measured_pa: f64, issued: ValveCommand, known: &LearnedValves) -> Findings {
+        let lag = known.opening_lag_periods;
+        let delay = known.delay_periods.min(MAX_DELAY_PERIODS);
+        // The command that reached the chamber over the last period (as the observer sees it).
+        let delivered = self.history.delivered(delay, lag);
+        self.history.push(issued);
+        let previous = self.last_pa.replace(measured_pa);
+        let step_pa = match previous {
+            Some(previous) if measured_pa.is_finite() && previous.is_finite() => measured_pa - previous,
+            _ => {
+                (self.since_fill_issued, self.since_vent_issued) = (u32::MAX, u32::MAX);
+                return self.findings(known);
+            }
+        };
+        let p = previous.unwrap_or(measured_pa).max(0.0);
+        let h = self.period_s;
+        // What the model's valves move in a period at this pressure (signed: into the chamber).
+        let delivered_pa = self.b_hat * self.valves.flow(delivered, p) * h;
+        let fill_pa = self.b_hat * self.valves.flow(ValveCommand::Fill, p) * h;
+        let vent_pa = -self.b_hat * self.valves.flow(ValveCommand::Vent, p) * h;
+        let leak_bound = self.b_hat * h * self.orifice_flow(self.leak_limits.fault, p);
+
+        if delivered != ValveCommand::Hold {
+            self.last_delivered = delivered;
+            self.since_delivered = 0;
+        } else {
+            self.since_delivered = self.since_delivered.saturating_add(1);
+        }
+        let in_tail = self.since_delivered <= self.tail_periods;
+        // No opening of that valve can still be on its way (a valve slower than believed).
+        let settled = |since: u32| since > (delay as u32).saturating_add(self.tail_periods);
+        let (fill_settled, vent_settled) = (settled(self.since_fill_issued), settled(self.since_vent_issued));
+        let resting = fill_settled && vent_settled;
+        // Every sum forgets at the same pace, so that what a valve did a while ago does not
+        // outweigh what it does now.
+        let keep = self.keep_evidence;
+        for o in [&mut self.fill, &mut self.vent] {
+            *o = Opening { expected: keep * o.expected, moved: keep * o.moved, leak_bound: keep * o.leak_bound };
+        }
+        let r = &mut self.rest;
+        *r = Rest {
+            moved: keep * r.moved,
+            fill_scale: keep * r.fill_scale,
+            vent_scale: keep * r.vent_scale,
+            leak_bound: keep * r.leak_bound,
+        };
+        match self.last_delivered {
+            ValveCommand::Fill if in_tail && vent_settled => {
+                let o = &mut self.fill;
+                o.expected += delivered_pa.max(0.0);
+                o.moved += step_pa;
+                o.leak_bound += leak_bound;
+            }
+            ValveCommand::Vent if in_tail && fill_settled => {
+                let o = &mut self.vent;
+                o.expected += (-delivered_pa).max(0.0);
+                o.moved -= step_pa;
+                o.leak_bound += leak_bound;
+            }
+            _ if resting => {
+                let r = &mut self.rest;
+                r.moved += step_pa;
+                r.fill_scale += fill_pa;
+                r.vent_scale += vent_pa;
+                r.leak_bound += leak_bound;
+            }
+            _ => {}
+        }
+        let count = |since: u32, valve| if issued == valve { 0 } else { since.saturating_add(1) };
+        self.since_fill_issued = count(self.since_fill_issued, ValveCommand::Fill);
+        self.since_vent_issued = count(self.since_vent_issued, ValveCommand::Vent);
+
+        if p > LEAK_MIN_PRESSURE_PA {
+            let k = self.keep_leak;
+            self.leak_balance = k * self.leak_balance + known.gain[0] * delivered_pa - step_pa;
+            self.leak_scale = k * self.leak_scale + self.b_hat * h * self.orifice_flow(1.0, p);
+        }
+        let findings = self.findings(known);
+        if findings.faults.intersects(VALVE_FAULTS) {
+            // What a valve that does not work fails to move is no leak: the balance starts again.
+            (self.leak_balance, self.leak_scale) = (0.0, 0.0);
+        }
+        findings
+    }
+
+    /// The leak estimate (NaN until there is evidence enough).
+    fn leak_ratio(&self) -> f64 {
+        if self.leak_scale < LEAK_EVIDENCE_PA {
+            return f64::NAN;
+        }
+        self.leak_balance / self.leak_scale
+    }
+
+    /// Mass flow out through an orifice of `ratio` times K1's conductance, at a gauge pressure.
+    fn orifice_flow(&self, ratio: f64, gauge_pa: f64) -> f64 {
+        let leak = Leaks { orifice_conductance: ratio * self.valves.inlet.conductance, mass_flow: 0.0 };
+        leak.outflow(gauge_pa, self.valves.outlet.critical_ratio, self.valves.temperature_k)
+    }
+
+    /// The verdicts of the evidence as it stands.
+    fn findings(&self, known: &LearnedValves) -> Findings {
+        let informative = INFORMATIVE_PA + INFORMATIVE_SIGMAS * known.noise_pa;
+        let noticeable = NOTICEABLE_PA + NOTICEABLE_SIGMAS * known.noise_pa;
+        let mut faults = Faults::empty();
+        let fill = self.fill;
+        if fill.expected >= informative {
+            if fill.moved < -fill.leak_bound - 0.5 * noticeable {
+                faults |= Faults::SUPPLY_LOST;
+            } else if fill.moved < NO_FLOW_RATIO * fill.expected && fill.moved > -0.5 * noticeable {
+                // (A pressure that falls, but not yet clearly, may be the supply: wait.)
+                faults |= Faults::K1_NO_FLOW;
+            }
+        }
+        let vent = self.vent;
+        if vent.moved < -noticeable {
+            // The pressure rose with only K2 open.
+            faults |= Faults::K1_STUCK_OPEN;
+        } else if vent.expected >= informative && vent.moved < NO_FLOW_RATIO * vent.expected {
+            faults |= Faults::K2_NO_FLOW;
+        }
+        let rest = self.rest;
+        if rest.fill_scale >= informative && rest.moved > noticeable && rest.moved > NO_FLOW_RATIO * rest.fill_scale {
+            faults |= Faults::K1_STUCK_OPEN;
+        } else if rest.vent_scale >= informative
+            && -rest.moved > noticeable + 2.0 * rest.leak_bound
+            && -rest.moved > NO_FLOW_RATIO * rest.vent_scale
+        {
+            faults |= Faults::K2_STUCK_OPEN;
+        }
+        let leak_ratio = self.leak_ratio();
+        let suspect = |o: Opening| o.expected >= 0.5 * informative && o.moved < NO_FLOW_RATIO * o.expected;
+        if !faults.is_empty() || suspect(fill) || suspect(vent) {
+            // The leak balance assumes working valves: it says nothing while one may not be.
+        } else if leak_ratio > self.leak_limits.fault {
+            faults |= Faults::LEAK;
+            if leak_ratio > OPEN_K2_LEAK * self.valves.outlet.conductance / self.valves.inlet.conductance {
+                faults |= Faults::K2_STUCK_OPEN;
+            }
+        } else if leak_ratio > self.leak_limits.warn {
+            faults |= Faults::LEAK_WARNING;
+        }
+        Findings { faults, leak_ratio }
+    }
+}
