@@ -414,13 +414,20 @@ fn a_leased_handle_keeps_its_finger_while_it_lives_and_releases_it_when_dropped(
     let daemon = Daemon::start("leased");
     let hand = daemon.connect();
     let telemetry = hand.telemetry().unwrap();
-    let held = softfinger_client::LeasedFinger::hold(&daemon.instance, "middle", 35.0, 1, 100).unwrap();
+    // A lease of 250 ms, as the streaming tests use: the renewing thread runs at normal priority
+    // beside several SCHED_FIFO daemons on two cores, and 100 ms lapsed about once in five runs.
+    let held = softfinger_client::LeasedFinger::hold(&daemon.instance, "middle", 35.0, 1, 250).unwrap();
     hold_until(&telemetry, 200, "middle at 35°", |s| near(s, 2, 35.0));
-    // Ten leases long: the handle's thread renews it.
+    // Four leases long: the handle's thread renews it.
     let until = Instant::now() + Duration::from_secs(1);
     while Instant::now() < until {
         while let Some(sample) = telemetry.receive().unwrap() {
-            assert_eq!(sample.finger[2].mode, mode::TRACKING, "the lease lapsed while the handle lived");
+            assert_eq!(
+                sample.finger[2].mode,
+                mode::TRACKING,
+                "the lease lapsed while the handle lived (faults {:#x})",
+                sample.finger[2].faults
+            );
         }
         std::thread::sleep(Duration::from_millis(2));
     }

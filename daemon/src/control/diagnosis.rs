@@ -1,11 +1,11 @@
 //! What is wrong with a finger's pneumatics, from its pressure and the valve commands that reached
 //! it, every period:
 //! Each valve's evidence is a sum over the last `EVIDENCE_MEMORY_S` (an exponential memory).
-//! - **A valve that moves no air.** While an opening of K1 (or K2) reaches the chamber, and for a
-//!   short tail after it (a valve slower than believed), and while no opening of the other valve
-//!   can still be on its way, the measured change is compared with what
+//! - **A valve that moves no air.** While an opening of K1 (or K2) reaches the chamber, past its
+//!   first `TAIL_S` (so that a valve slower or faster than believed flows by then), and while no
+//!   opening of the other valve can still be on its way, the measured change is compared with what
 //!   the model's valve would have moved. Once the model's share is worth more than the noise, a
-//!   change below a quarter of it is a valve that does not open (K1: or a supply that is gone). A
+//!   change below a twentieth of it is a valve that does not open (K1: or a supply that is gone). A
 //!   pressure that *fell* while K1 was open, clearly and by more than the largest leak allowed, is a
 //!   supply that is gone: only a supply line below the chamber takes air back through K1.
 //! - **A valve stuck open.** While no opening has been commanded for the valve delay plus that
@@ -16,8 +16,10 @@
 //!   open the controller keeps K1 open and the valves seldom rest.
 //! - **The leak**, as an orifice conductance to atmosphere relative to K1's: a mass balance over
 //!   the periods above `LEAK_MIN_PRESSURE_PA`, what the valves delivered (the model times the learned
-//!   gain) less what the pressure shows, over what an orifice of K1's size would drain, with an
-//!   exponential memory of `LEAK_MEMORY_S`. K2's flow is taken as the model's times K1's learned
+//!   gain) less what the pressure shows, over what an orifice of K1's true size would drain (the
+//!   model's times the same gain), with an
+//!   exponential memory of `LEAK_MEMORY_S`, reported while the valves moved little more than a
+//!   leak would make them and the pressure stayed (not during a step, nor while following a sine). K2's flow is taken as the model's times K1's learned
 //!   gain: what the two share (chamber volume, temperature) is learned through K1, which makes up
 //!   the leak and opens the more; K2's own learned gain, fitted on a few short vents, is the less
 //!   certain.
@@ -35,15 +37,23 @@ use crate::model::valve_flow::ValvePair;
 
 /// A valve's evidence covers about this long of its openings, s.
 const EVIDENCE_MEMORY_S: f64 = 0.02;
-/// After an opening's believed end, the pressure still counts as its effect for this long (a valve
-/// slower than the model), s; no rest begins before it has passed.
+/// How far a valve's true delay may be from the believed one, s: the first this long of an opening
+/// says nothing of its flow, and no rest begins before this long after the last opening's
+/// believed end.
 const TAIL_S: f64 = 0.0025;
+/// The sensor noise assumed until it has been measured, Pa.
+const UNMEASURED_NOISE_PA: f64 = 1e3;
 /// The evidence decides once the model's share is worth this much,
 const INFORMATIVE_PA: f64 = 5e3;
 /// plus this many standard deviations of the measurement's noise.
 const INFORMATIVE_SIGMAS: f64 = 12.0;
-/// An opening that moved less than this fraction of the model's share moved no air.
-const NO_FLOW_RATIO: f64 = 0.25;
+/// An opening that moved less than this fraction of the model's share moved no air. Low, because a
+/// rig's valve may well move a third of its data sheet's flow into a chamber twice the modelled
+/// volume, while a slow, lightly damped finger bends and takes air (the robustness sweep has all).
+const NO_FLOW_RATIO: f64 = 0.05;
+/// A move with the valves closed of more than this fraction of what the stuck valve would move is
+/// that valve.
+const STUCK_OPEN_RATIO: f64 = 0.25;
 /// A pressure change beyond `NOTICEABLE_PA` plus this many standard deviations of the noise is a
 /// valve's doing, not the sensor's.
 const NOTICEABLE_SIGMAS: f64 = 8.0;
@@ -54,6 +64,16 @@ const OPEN_K2_LEAK: f64 = 0.5;
 const LEAK_MEMORY_S: f64 = 0.15;
 /// Periods below this gauge pressure say nothing of a leak, Pa.
 const LEAK_MIN_PRESSURE_PA: f64 = 20e3;
+/// A leak is reported once its estimate has stayed above `leak_warn` for this long, s: a step's
+/// transient does not pass for one.
+const LEAK_PERSISTENCE_S: f64 = 0.2;
+/// The leak is estimated only while the valves have moved at most this much air (as a fraction of
+/// a K1-sized orifice's drain over the memory), or twice `leak_fault`: while a step fills the
+/// finger, the valves' model error outweighs any leak.
+const LEAK_ACTIVITY: f64 = 0.5;
+/// ... and while the pressure has moved by at most this fraction of that drain: a chamber whose
+/// volume grows with its pressure takes more air than the model says while the pressure rises.
+const LEAK_STILL: f64 = 0.02;
 /// The leak estimate is known once an orifice of K1's size would have drained this much over its
 /// memory, Pa.
 const LEAK_EVIDENCE_PA: f64 = 50e3;
@@ -119,18 +139,24 @@ pub struct Diagnosis {
     tail_periods: u32,
     history: CommandHistory,
     last_pa: Option<f64>,
-    /// The last valve whose opening reached the chamber, and the periods since it did.
+    /// What reached the chamber last period, and for how many periods in a row.
     last_delivered: ValveCommand,
-    since_delivered: u32,
+    delivered_run: u32,
     /// Periods since an opening of K1, and of K2, was last issued.
     since_fill_issued: u32,
     since_vent_issued: u32,
     fill: Opening,
     vent: Opening,
     rest: Rest,
-    /// The leak balance: delivered less measured, and a K1-sized orifice's drain, Pa.
+    /// The leak balance: delivered less measured, a K1-sized orifice's drain, and what the valves
+    /// moved (each counted positive), Pa.
     leak_balance: f64,
     leak_scale: f64,
+    valve_activity: f64,
+    /// The pressure's net change over the memory, Pa.
+    pressure_motion: f64,
+    /// Periods the estimate has stayed above `leak_warn` in a row.
+    leak_over_periods: u32,
 }
 
 impl Diagnosis {
@@ -149,7 +175,7 @@ impl Diagnosis {
             history: CommandHistory::default(),
             last_pa: None,
             last_delivered: ValveCommand::Hold,
-            since_delivered: u32::MAX,
+            delivered_run: 0,
             since_fill_issued: u32::MAX,
             since_vent_issued: u32::MAX,
             fill: Opening::default(),
@@ -157,6 +183,9 @@ impl Diagnosis {
             rest: Rest::default(),
             leak_balance: 0.0,
             leak_scale: 0.0,
+            valve_activity: 0.0,
+            pressure_motion: 0.0,
+            leak_over_periods: 0,
         }
     }
 
@@ -184,18 +213,21 @@ impl Diagnosis {
         let p = previous.unwrap_or(measured_pa).max(0.0);
         let h = self.period_s;
         // What the model's valves move in a period at this pressure (signed: into the chamber).
-        let delivered_pa = self.b_hat * self.valves.flow(delivered, p) * h;
         let fill_pa = self.b_hat * self.valves.flow(ValveCommand::Fill, p) * h;
         let vent_pa = -self.b_hat * self.valves.flow(ValveCommand::Vent, p) * h;
-        let leak_bound = self.b_hat * h * self.orifice_flow(self.leak_limits.fault, p);
+        let delivered_pa = match delivered {
+            ValveCommand::Fill => fill_pa,
+            ValveCommand::Vent => -vent_pa,
+            ValveCommand::Hold => 0.0,
+        };
+        // What an orifice of K1's size would drain in a period (orifices scale with their C).
+        let unit_drain_pa = self.b_hat * h * self.orifice_flow(1.0, p);
+        let leak_bound = self.leak_limits.fault * unit_drain_pa;
 
-        if delivered != ValveCommand::Hold {
-            self.last_delivered = delivered;
-            self.since_delivered = 0;
-        } else {
-            self.since_delivered = self.since_delivered.saturating_add(1);
-        }
-        let in_tail = self.since_delivered <= self.tail_periods;
+        self.delivered_run = if delivered == self.last_delivered { self.delivered_run.saturating_add(1) } else { 1 };
+        self.last_delivered = delivered;
+        // Past the first `tail_periods` of an opening, the valve flows whatever its true delay.
+        let flowing = self.delivered_run > self.tail_periods;
         // No opening of that valve can still be on its way (a valve slower than believed).
         let settled = |since: u32| since > (delay as u32).saturating_add(self.tail_periods);
         let (fill_settled, vent_settled) = (settled(self.since_fill_issued), settled(self.since_vent_issued));
@@ -213,20 +245,20 @@ impl Diagnosis {
             vent_scale: keep * r.vent_scale,
             leak_bound: keep * r.leak_bound,
         };
-        match self.last_delivered {
-            ValveCommand::Fill if in_tail && vent_settled => {
+        match delivered {
+            ValveCommand::Fill if flowing && vent_settled => {
                 let o = &mut self.fill;
-                o.expected += delivered_pa.max(0.0);
+                o.expected += delivered_pa;
                 o.moved += step_pa;
                 o.leak_bound += leak_bound;
             }
-            ValveCommand::Vent if in_tail && fill_settled => {
+            ValveCommand::Vent if flowing && fill_settled => {
                 let o = &mut self.vent;
-                o.expected += (-delivered_pa).max(0.0);
+                o.expected -= delivered_pa;
                 o.moved -= step_pa;
                 o.leak_bound += leak_bound;
             }
-            _ if resting => {
+            ValveCommand::Hold if resting => {
                 let r = &mut self.rest;
                 r.moved += step_pa;
                 r.fill_scale += fill_pa;
@@ -242,19 +274,28 @@ impl Diagnosis {
         if p > LEAK_MIN_PRESSURE_PA {
             let k = self.keep_leak;
             self.leak_balance = k * self.leak_balance + known.gain[0] * delivered_pa - step_pa;
-            self.leak_scale = k * self.leak_scale + self.b_hat * h * self.orifice_flow(1.0, p);
+            self.valve_activity = k * self.valve_activity + (known.gain[0] * delivered_pa).abs();
+            self.pressure_motion = k * self.pressure_motion + step_pa;
+            // An orifice of K1's size drains as the model says times K1's learned gain (chamber
+            // volume and temperature act on both alike): the leak is a fraction of the true K1.
+            self.leak_scale = k * self.leak_scale + known.gain[0] * unit_drain_pa;
         }
+        self.leak_over_periods =
+            if self.leak_ratio() > self.leak_limits.warn { self.leak_over_periods.saturating_add(1) } else { 0 };
         let findings = self.findings(known);
         if findings.faults.intersects(VALVE_FAULTS) {
             // What a valve that does not work fails to move is no leak: the balance starts again.
-            (self.leak_balance, self.leak_scale) = (0.0, 0.0);
+            (self.leak_balance, self.leak_scale, self.valve_activity, self.pressure_motion) = (0.0, 0.0, 0.0, 0.0);
         }
         findings
     }
 
-    /// The leak estimate (NaN until there is evidence enough).
+    /// The leak estimate (NaN until there is evidence enough, and while the valves move much more
+    /// air than a leak: their model's error would pass for one).
     fn leak_ratio(&self) -> f64 {
-        if self.leak_scale < LEAK_EVIDENCE_PA {
+        let busy = self.valve_activity > LEAK_ACTIVITY.max(2.0 * self.leak_limits.fault) * self.leak_scale
+            || self.pressure_motion.abs() > LEAK_STILL * self.leak_scale;
+        if self.leak_scale < LEAK_EVIDENCE_PA || busy {
             return f64::NAN;
         }
         self.leak_balance / self.leak_scale
@@ -268,8 +309,11 @@ impl Diagnosis {
 
     /// The verdicts of the evidence as it stands.
     fn findings(&self, known: &LearnedValves) -> Findings {
-        let informative = INFORMATIVE_PA + INFORMATIVE_SIGMAS * known.noise_pa;
-        let noticeable = NOTICEABLE_PA + NOTICEABLE_SIGMAS * known.noise_pa;
+        // Until the sensor's noise has been measured (never, if the valves are not learned),
+        // assume a noisy one.
+        let noise_pa = if known.noise_pa > 0.0 { known.noise_pa } else { UNMEASURED_NOISE_PA };
+        let informative = INFORMATIVE_PA + INFORMATIVE_SIGMAS * noise_pa;
+        let noticeable = NOTICEABLE_PA + NOTICEABLE_SIGMAS * noise_pa;
         let mut faults = Faults::empty();
         let fill = self.fill;
         if fill.expected >= informative {
@@ -281,24 +325,30 @@ impl Diagnosis {
             }
         }
         let vent = self.vent;
-        if vent.moved < -noticeable {
-            // The pressure rose with only K2 open.
+        if vent.moved < -0.5 * noticeable {
+            // The pressure rose with only K2 open: nothing but K1 lets air in.
             faults |= Faults::K1_STUCK_OPEN;
-        } else if vent.expected >= informative && vent.moved < NO_FLOW_RATIO * vent.expected {
+        } else if vent.expected >= informative
+            && vent.moved < NO_FLOW_RATIO * vent.expected
+            && vent.moved > -0.5 * noticeable
+        {
+            // (A pressure that rises, but not yet clearly, may be K1 open: wait.)
             faults |= Faults::K2_NO_FLOW;
         }
         let rest = self.rest;
-        if rest.fill_scale >= informative && rest.moved > noticeable && rest.moved > NO_FLOW_RATIO * rest.fill_scale {
+        if rest.fill_scale >= informative && rest.moved > noticeable && rest.moved > STUCK_OPEN_RATIO * rest.fill_scale
+        {
             faults |= Faults::K1_STUCK_OPEN;
         } else if rest.vent_scale >= informative
             && -rest.moved > noticeable + 2.0 * rest.leak_bound
-            && -rest.moved > NO_FLOW_RATIO * rest.vent_scale
+            && -rest.moved > STUCK_OPEN_RATIO * rest.vent_scale
         {
             faults |= Faults::K2_STUCK_OPEN;
         }
         let leak_ratio = self.leak_ratio();
         let suspect = |o: Opening| o.expected >= 0.5 * informative && o.moved < NO_FLOW_RATIO * o.expected;
-        if !faults.is_empty() || suspect(fill) || suspect(vent) {
+        let persisted = self.leak_over_periods as f64 * self.period_s >= LEAK_PERSISTENCE_S;
+        if !faults.is_empty() || suspect(fill) || suspect(vent) || !persisted {
             // The leak balance assumes working valves: it says nothing while one may not be.
         } else if leak_ratio > self.leak_limits.fault {
             faults |= Faults::LEAK;
