@@ -70,7 +70,39 @@ pub fn status_schema() -> serde_json::Value {
 pub fn event_schema() -> serde_json::Value {
     json!({ "title": "softfinger.Event", "type": "object", "properties": {
         "id": integer(), "name": { "type": "string" },
+        "finger": { "type": "string" }, "fault": { "type": "string" }, "bit": integer(),
     }})
+}
+
+/// Each finger's fault bits as the telemetry last showed them, and what changed since: one event
+/// per fault bit that rose ("fault raised") or fell ("fault cleared"), with the finger and the
+/// fault's name. The daemon's own fault event says only that some finger latched something.
+#[derive(Debug, Default)]
+pub struct FaultWatch {
+    last: [u32; softfinger_shared::MAX_FINGERS],
+}
+
+impl FaultWatch {
+    /// The events of `sample` against the previous one, fingers named by `names`.
+    pub fn changes(&mut self, sample: &Telemetry, names: &[String]) -> Vec<serde_json::Value> {
+        let mut events = Vec::new();
+        let count = usize::from(sample.finger_count).min(softfinger_shared::MAX_FINGERS);
+        for (i, (f, last)) in sample.finger[..count].iter().zip(&mut self.last).enumerate() {
+            let changed = f.faults ^ *last;
+            for &(bit, fault) in softfinger_shared::fault::NAMES.iter().filter(|(bit, _)| changed & bit != 0) {
+                let raised = f.faults & bit != 0;
+                events.push(json!({
+                    "id": event::FAULT,
+                    "name": if raised { "fault raised" } else { "fault cleared" },
+                    "finger": names.get(i).map_or("?", String::as_str),
+                    "fault": fault,
+                    "bit": bit.trailing_zeros(),
+                }));
+            }
+            *last = f.faults;
+        }
+        events
+    }
 }
 
 pub fn event_name(id: usize) -> &'static str {
@@ -246,4 +278,44 @@ pub fn status_json(status: &Status) -> serde_json::Value {
         "telemetry_dropped": status.telemetry_dropped,
         "fingers": fingers,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use softfinger_shared::{FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOCOL_VERSION, fault};
+
+    fn sample(faults: [u32; 2]) -> Telemetry {
+        let mut finger = [FingerTelemetry::default(); MAX_FINGERS];
+        finger[0].faults = faults[0];
+        finger[1].faults = faults[1];
+        Telemetry {
+            version: PROTOCOL_VERSION,
+            finger_count: 2,
+            _reserved: [0; 5],
+            cycle: 0,
+            t_ns: 0,
+            timing: LoopTiming::default(),
+            finger,
+        }
+    }
+
+    #[test]
+    fn a_fault_watch_tells_each_fault_that_rose_or_fell_with_its_finger() {
+        let names = ["index".to_owned(), "middle".to_owned()];
+        let mut watch = FaultWatch::default();
+        assert!(watch.changes(&sample([0, 0]), &names).is_empty());
+        let rose = watch.changes(&sample([0, fault::K1_NO_FLOW | fault::LEAK_WARNING]), &names);
+        assert_eq!(rose.len(), 2, "{rose:?}");
+        assert_eq!(rose[0]["name"], "fault raised");
+        assert_eq!(rose[0]["finger"], "middle");
+        assert_eq!(rose[0]["fault"], "K1 moves no air (stuck closed, or no supply)");
+        assert_eq!(rose[0]["bit"], 10);
+        assert!(watch.changes(&sample([0, fault::K1_NO_FLOW | fault::LEAK_WARNING]), &names).is_empty());
+        let fell = watch.changes(&sample([0, fault::K1_NO_FLOW]), &names);
+        assert_eq!(
+            (fell.len(), &fell[0]["name"], &fell[0]["fault"]),
+            (1, &json!("fault cleared"), &json!("leak above leak_warn"))
+        );
+    }
 }

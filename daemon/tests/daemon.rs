@@ -190,6 +190,33 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     let sample = hold_until(&telemetry, 200, "middle at 30°", |s| near(s, 2, 30.0));
     let index = &sample.finger[1];
     assert!(index.k1 == 1 && index.p_meas_kpa < 1.0, "index asks for air that never comes: {index:?}");
+    // The diagnosis reports it; by default it does not act on it.
+    assert_ne!(index.faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{index:?}");
+    assert_eq!((index.mode, sample.finger[2].faults), (mode::TRACKING, 0), "middle is healthy");
+
+    // With the findings latched, index goes to its safe action and a fault event says so.
+    let config = dir.path().join("latched.toml");
+    let fingers: String =
+        ["thumb", "index", "middle"].iter().map(|f| format!("[[finger]]\nname = \"{f}\"\n")).collect();
+    std::fs::write(&config, format!("[finger_defaults.diagnosis]\nlatch = true\n{fingers}")).unwrap();
+    let latched = Daemon::start_with(
+        format!("t{}_scenario_latched", std::process::id()),
+        &["--config", config.to_str().unwrap(), "--scenario", scenario.to_str().unwrap(), "--finger", "index"],
+    );
+    let mut hand = latched.connect();
+    let telemetry = hand.telemetry().unwrap();
+    let events = hand.events().unwrap();
+    hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
+    let sample = hold_until(&telemetry, 50, "index faulted and vented", |s| {
+        s.finger[1].mode == mode::FAULTED && (s.finger[1].k1, s.finger[1].k2) == (0, 1)
+    });
+    assert_ne!(sample.finger[1].faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{:?}", sample.finger[1]);
+    let deadline = Instant::now() + Duration::from_secs(2);
+    let mut seen = Vec::new();
+    while !seen.contains(&softfinger_shared::event::FAULT) && Instant::now() < deadline {
+        seen.extend(events.wait(Duration::from_millis(100)).unwrap());
+    }
+    assert!(seen.contains(&softfinger_shared::event::FAULT), "a fault event: {seen:?}");
 
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k3_stuck\"\n").unwrap();

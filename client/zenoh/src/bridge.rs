@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use serde_json::json;
 use softfinger_client::json::{
-    JsonCommand, event_name, finger_message, fingers, loop_message, status_json, wall_offset_ns,
+    FaultWatch, JsonCommand, event_name, finger_message, fingers, loop_message, status_json, wall_offset_ns,
 };
 use softfinger_client::{ClientError, Events, Hand, Telemetry, event, ipc, setpoint_kind};
 use zenoh::Wait;
@@ -86,6 +86,8 @@ struct HandOut {
     telemetry: TelemetrySubscriber,
     events: Events,
     fingers: Vec<Outlet>,
+    names: Vec<String>,
+    faults: FaultWatch,
     loop_timing: Outlet,
     status: Outlet,
     events_out: Outlet,
@@ -104,11 +106,14 @@ impl HandOut {
         let fingers = fingers(&status)
             .map(|f| Outlet::new(session, keys::telemetry(instance, f.name.as_str()), format))
             .collect::<Result<_, _>>()?;
+        let names = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
         Ok(Self {
             telemetry: hand.telemetry()?,
             events: hand.events()?,
             hand,
             fingers,
+            names,
+            faults: FaultWatch::default(),
             loop_timing: Outlet::new(session, keys::loop_timing(instance), format)?,
             status: Outlet::new(session, keys::status(instance), format)?,
             events_out: Outlet::new(session, keys::events(instance), format)?,
@@ -127,6 +132,10 @@ impl HandOut {
     fn forward(&mut self) -> Result<Option<u32>, BridgeError> {
         while let Some(sample) = self.telemetry.receive().map_err(ipc("telemetry"))? {
             let t0_ns = *self.t0_ns.get_or_insert(sample.t_ns);
+            // Every sample is looked at for a fault that rose or fell, whatever the decimation.
+            for change in self.faults.changes(&sample, &self.names) {
+                self.events_out.send(change, self.wall(sample.t_ns))?;
+            }
             if sample.t_ns < self.last_sent_ns + self.decimation_ns {
                 continue;
             }

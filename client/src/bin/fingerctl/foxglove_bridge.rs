@@ -16,8 +16,8 @@ use softfinger_client::{ClientError, Hand, event};
 
 use crate::receive;
 use softfinger_client::json::{
-    EVENTS_TOPIC, JsonCommand, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema,
-    finger_topic, loop_message, loop_schema, status_schema, wall_offset_ns,
+    EVENTS_TOPIC, FaultWatch, JsonCommand, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message,
+    finger_schema, finger_topic, loop_message, loop_schema, status_schema, wall_offset_ns,
 };
 use softfinger_client::json::{fingers, status_json};
 
@@ -90,9 +90,14 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
     let wall = |t_ns: u64| (i128::from(t_ns) + offset_ns).max(0) as u64;
     let decimation_ns = (1e9 / rate_hz) as u64;
     let (mut t0, mut last_sent_ns, mut last_status_cycles) = (None, 0u64, 0u64);
+    let mut faults = FaultWatch::default();
     loop {
         while let Some(sample) = receive(&telemetry)? {
             let t0 = *t0.get_or_insert(sample.t_ns);
+            // Every sample is looked at for a fault that rose or fell, whatever the decimation.
+            for change in faults.changes(&sample, &names) {
+                log(&event_channel, &change, wall(sample.t_ns));
+            }
             if sample.t_ns < last_sent_ns + decimation_ns {
                 continue;
             }

@@ -14,8 +14,8 @@ use softfinger_client::{ClientError, Hand, Status, event};
 
 use crate::{CycleCount, receive};
 use softfinger_client::json::{
-    EVENTS_TOPIC, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema, finger_topic,
-    loop_message, loop_schema, status_schema, wall_offset_ns,
+    EVENTS_TOPIC, FaultWatch, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema,
+    finger_topic, loop_message, loop_schema, status_schema, wall_offset_ns,
 };
 use softfinger_client::json::{fingers, status_json};
 
@@ -96,6 +96,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
     let mut cycles = CycleCount::default();
     let mut t0 = None;
     let mut last_status_cycles = 0;
+    let mut faults = FaultWatch::default();
     'recording: while Instant::now() < deadline {
         // At most a quarter of the subscriber's buffer per pass, so that status and events are
         // looked at even while telemetry keeps the recorder busy.
@@ -108,6 +109,9 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
             let t0 = *t0.get_or_insert(sample.t_ns);
             for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count).min(names.len())).enumerate() {
                 rec.write(finger_channels[i], sample.t_ns, &finger_message(&sample, f, t0))?;
+            }
+            for change in faults.changes(&sample, &names) {
+                rec.write(event_channel, sample.t_ns, &change)?;
             }
             rec.write(loop_channel, sample.t_ns, &loop_message(&sample))?;
         }

@@ -38,6 +38,8 @@ pub struct FingerView {
     pub setpoint_deg: f64,
     pub pressure_kpa: f64,
     pub pressure_ref_kpa: f64,
+    /// The diagnosis's leak estimate (over K1's conductance; NaN while unknown).
+    pub leak_ratio: f64,
     pub k1: bool,
     pub k2: bool,
     pub mode: u8,
@@ -145,9 +147,10 @@ fn draw_finger(frame: &mut Frame, area: Rect, f: &FingerView, selected: bool) {
         if f.true_angle_deg.is_finite() { format!(" (true {:.2}°)", f.true_angle_deg) } else { String::new() };
     let faults =
         if f.faults == 0 { String::new() } else { format!("  {}", softfinger_shared::fault::describe(f.faults)) };
+    let leak = if f.leak_ratio.is_finite() { format!(" leak {:.3}", f.leak_ratio) } else { String::new() };
     let lines = vec![
         Line::from(format!("angle {:6.2}° → {:6.2}°{true_angle}", f.angle_deg, f.setpoint_deg)),
-        Line::from(format!("pressure {:6.1} kPa (ref {:6.1})", f.pressure_kpa, f.pressure_ref_kpa)),
+        Line::from(format!("pressure {:6.1} kPa (ref {:6.1}){leak}", f.pressure_kpa, f.pressure_ref_kpa)),
         Line::from(vec![valve(f.k1, "K1"), Span::raw("  "), valve(f.k2, "K2")]),
         Line::from(vec![
             Span::styled(mode_name(f.mode), mode_style(f.mode)),
@@ -288,6 +291,7 @@ impl Monitor {
         for (view, f) in self.view.fingers.iter_mut().zip(&sample.finger) {
             view.angle_deg = f.theta_est_deg;
             view.true_angle_deg = f.theta_true_deg;
+            view.leak_ratio = f.leak_ratio;
             view.setpoint_deg = f.setpoint_deg;
             view.pressure_kpa = f.p_meas_kpa;
             view.pressure_ref_kpa = f.p_ref_kpa;
@@ -403,6 +407,7 @@ mod tests {
             setpoint_deg: 30.0,
             pressure_kpa: 150.0,
             pressure_ref_kpa: 151.0,
+            leak_ratio: 0.02,
             k1: mode == softfinger_shared::mode::TRACKING,
             mode,
             owner: if mode == softfinger_shared::mode::TRACKING { 0xabc } else { 0 },
