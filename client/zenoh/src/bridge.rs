@@ -103,10 +103,11 @@ impl HandOut {
         let hand = Hand::connect(instance)?;
         let status = hand.status(Duration::from_secs(1))?;
         let format = config.message_format;
-        let fingers = fingers(&status)
-            .map(|f| Outlet::new(session, keys::telemetry(instance, f.name.as_str()), format))
+        let names: Vec<String> = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
+        let fingers = names
+            .iter()
+            .map(|name| Outlet::new(session, keys::telemetry(instance, name), format))
             .collect::<Result<_, _>>()?;
-        let names = fingers(&status).map(|f| f.name.as_str().to_owned()).collect();
         Ok(Self {
             telemetry: hand.telemetry()?,
             events: hand.events()?,
