@@ -1,28 +1,27 @@
 //! What is wrong with a finger's pneumatics, from its pressure and the valve commands that reached
-//! it, every period:
-//! Each valve's evidence is a sum over the last `EVIDENCE_MEMORY_S` (an exponential memory).
+//! it, every period. Each kind of evidence is a sum with an exponential memory of
+//! `EVIDENCE_MEMORY_S`; a verdict needs the model's share to be worth `INFORMATIVE_PA` plus
+//! `INFORMATIVE_SIGMAS` of the sensor's noise.
 //! - **A valve that moves no air.** While an opening of K1 (or K2) reaches the chamber, past its
 //!   first `TAIL_S` (so that a valve slower or faster than believed flows by then), and while no
-//!   opening of the other valve can still be on its way, the measured change is compared with what
-//!   the model's valve would have moved. Once the model's share is worth more than the noise, a
-//!   change below a twentieth of it is a valve that does not open (K1: or a supply that is gone). A
-//!   pressure that *fell* while K1 was open, clearly and by more than the largest leak allowed, is a
-//!   supply that is gone: only a supply line below the chamber takes air back through K1.
-//! - **A valve stuck open.** While no opening has been commanded for the valve delay plus that
-//!   tail, both valves are closed: a pressure that rises then can only come through K1, and one
-//!   that falls faster than twice the largest leak allowed (and by a quarter of what K2 would
-//!   vent) is K2 open or a tube off. A pressure that rose while only K2 was open is K1 too. An
-//!   estimated leak of half K2's conductance or more is K2 open too (or a tube off): with K2 stuck
-//!   open the controller keeps K1 open and the valves seldom rest.
-//! - **The leak**, as an orifice conductance to atmosphere relative to K1's: a mass balance over
-//!   the periods above `LEAK_MIN_PRESSURE_PA`, what the valves delivered (the model times the learned
-//!   gain) less what the pressure shows, over what an orifice of K1's true size would drain (the
-//!   model's times the same gain), with an
-//!   exponential memory of `LEAK_MEMORY_S`, reported while the valves moved little more than a
-//!   leak would make them and the pressure stayed (not during a step, nor while following a sine). K2's flow is taken as the model's times K1's learned
-//!   gain: what the two share (chamber volume, temperature) is learned through K1, which makes up
-//!   the leak and opens the more; K2's own learned gain, fitted on a few short vents, is the less
-//!   certain.
+//!   opening of the other valve can still be on its way, the measured change is set against what
+//!   the model's valve would have moved. Below `NO_FLOW_RATIO` of it, the valve does not open (K1:
+//!   or the supply is gone). A pressure that clearly *fell* while K1 was open, by more than the
+//!   largest leak allowed, is a supply that is gone: only a supply line below the chamber takes air
+//!   back through K1.
+//! - **A valve stuck open.** Once no opening has been issued for the believed delay plus `TAIL_S`,
+//!   both valves are closed: a pressure that rises then can only come through K1, and one that
+//!   falls faster than twice the largest leak allowed (and by `STUCK_OPEN_RATIO` of what K2 would
+//!   vent) is K2 open or a tube off. A pressure that rose while only K2 was open is K1 too, and so
+//!   is K2 an estimated leak of `OPEN_K2_LEAK` of its conductance.
+//! - **The leak**, as an orifice conductance to atmosphere over K1's: a mass balance over the
+//!   periods above `LEAK_MIN_PRESSURE_PA`, what the valves delivered (the model times K1's learned
+//!   gain, for K2 as well: what the two share, chamber volume and temperature, is learned through
+//!   K1, which opens the more) less what the pressure shows, over what an orifice of K1's true size
+//!   would drain (the model's times the same gain), with a memory of `LEAK_MEMORY_S`. It is
+//!   reported only while the valves move little more than a leak makes them and the pressure stays
+//!   (not during a step, nor while following a sine), and a verdict needs it above its limit for
+//!   `LEAK_PERSISTENCE_S`.
 //!
 //! The verdicts are what the evidence shows now; the hand loop latches them. Plain numbers, no
 //! allocation, no clock: time is counted in control periods.
@@ -105,7 +104,7 @@ pub struct Findings {
     pub leak_ratio: f64,
 }
 
-/// Decayed sums over the periods an opening of one valve reached the chamber, or its tail.
+/// Decayed sums over the periods an opening of one valve flowed into (or out of) the chamber.
 #[derive(Clone, Copy, Debug, Default)]
 struct Opening {
     /// What the model's valve would have moved, Pa (positive).
@@ -189,9 +188,16 @@ impl Diagnosis {
         }
     }
 
-    /// Forgets the evidence of valves and leak (a fault cleared: test again from here).
+    /// Forgets the evidence of valves and leak (a fault cleared: test again from here); what the
+    /// valves were last told, and is still on its way, is kept.
     pub fn restart(&mut self) {
-        *self = Self::new(self.valves, self.b_hat, self.period_s, self.leak_limits);
+        (self.fill, self.vent, self.rest) = (Opening::default(), Opening::default(), Rest::default());
+        self.forget_leak();
+        self.leak_over_periods = 0;
+    }
+
+    fn forget_leak(&mut self) {
+        (self.leak_balance, self.leak_scale, self.valve_activity, self.pressure_motion) = (0.0, 0.0, 0.0, 0.0);
     }
 
     /// One period: the measured gauge pressure (Pa), the command issued this period, and what is
@@ -285,7 +291,7 @@ impl Diagnosis {
         let findings = self.findings(known);
         if findings.faults.intersects(VALVE_FAULTS) {
             // What a valve that does not work fails to move is no leak: the balance starts again.
-            (self.leak_balance, self.leak_scale, self.valve_activity, self.pressure_motion) = (0.0, 0.0, 0.0, 0.0);
+            self.forget_leak();
         }
         findings
     }
@@ -359,5 +365,110 @@ impl Diagnosis {
             faults |= Faults::LEAK_WARNING;
         }
         Findings { faults, leak_ratio }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::valve_flow::IsoValve;
+
+    const H: f64 = 2e-4;
+    const B_HAT: f64 = 3.0e10;
+
+    fn valves() -> ValvePair {
+        let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
+        ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 }
+    }
+
+    fn known() -> LearnedValves {
+        LearnedValves { delay_periods: 5, gain: [1.0; 2], min_on_periods: 5, opening_lag_periods: 0, noise_pa: 300.0 }
+    }
+
+    fn diagnosis() -> Diagnosis {
+        Diagnosis::new(valves(), B_HAT, H, LeakLimits { warn: 0.1, fault: 0.3 })
+    }
+
+    /// Runs `periods` periods of `command` on a chamber whose pressure moves by `rate(p, delivered)`
+    /// Pa/s; returns the period at which `fault` was first found.
+    fn first(
+        d: &mut Diagnosis,
+        p: &mut f64,
+        command: ValveCommand,
+        periods: usize,
+        fault: Faults,
+        rate: impl Fn(f64, ValveCommand) -> f64,
+    ) -> Option<usize> {
+        let mut history = CommandHistory::default();
+        let mut found = None;
+        for k in 0..periods {
+            let delivered = history.delivered(5, 0);
+            history.push(command);
+            *p += rate(*p, delivered) * H;
+            if d.step(*p, command, &known()).faults.contains(fault) && found.is_none() {
+                found = Some(k);
+            }
+        }
+        found
+    }
+
+    fn model_rate(p: f64, command: ValveCommand) -> f64 {
+        B_HAT * valves().flow(command, p)
+    }
+
+    #[test]
+    fn a_valve_that_moves_air_as_modelled_is_healthy_and_one_that_moves_none_is_found() {
+        let (mut d, mut p) = (diagnosis(), 50e3);
+        assert_eq!(first(&mut d, &mut p, ValveCommand::Fill, 200, VALVE_FAULTS, model_rate), None);
+        let (mut d, mut p) = (diagnosis(), 50e3);
+        let weak = |p, c| 0.4 * model_rate(p, c);
+        assert_eq!(
+            first(&mut d, &mut p, ValveCommand::Fill, 200, VALVE_FAULTS, weak),
+            None,
+            "a weak valve is no fault"
+        );
+        let (mut d, mut p) = (diagnosis(), 50e3);
+        let found = first(&mut d, &mut p, ValveCommand::Fill, 200, Faults::K1_NO_FLOW, |_, _| 0.0);
+        assert!(found.is_some_and(|k| k < 100), "found at {found:?}");
+        let (mut d, mut p) = (diagnosis(), 150e3);
+        let found = first(&mut d, &mut p, ValveCommand::Vent, 200, Faults::K2_NO_FLOW, |_, _| 0.0);
+        assert!(found.is_some_and(|k| k < 100), "found at {found:?}");
+    }
+
+    #[test]
+    fn a_pressure_that_falls_with_k1_open_is_a_lost_supply() {
+        let (mut d, mut p) = (diagnosis(), 150e3);
+        // The supply line at atmosphere: K1 lets the chamber out.
+        let backflow = |p: f64, c| if c == ValveCommand::Fill { -model_rate(p, ValveCommand::Vent).abs() } else { 0.0 };
+        let found = first(&mut d, &mut p, ValveCommand::Fill, 200, Faults::SUPPLY_LOST, backflow);
+        assert!(found.is_some_and(|k| k < 100), "found at {found:?}");
+    }
+
+    #[test]
+    fn air_that_comes_in_with_both_valves_closed_is_k1_stuck_open() {
+        let (mut d, mut p) = (diagnosis(), 100e3);
+        let healthy = |_, _| -500.0;
+        assert_eq!(first(&mut d, &mut p, ValveCommand::Hold, 500, VALVE_FAULTS, healthy), None, "a small leak");
+        let (mut d, mut p) = (diagnosis(), 100e3);
+        let k1_open = |p, _| model_rate(p, ValveCommand::Fill);
+        let found = first(&mut d, &mut p, ValveCommand::Hold, 200, Faults::K1_STUCK_OPEN, k1_open);
+        assert!(found.is_some_and(|k| k < 100), "found at {found:?}");
+    }
+
+    #[test]
+    fn a_leak_is_estimated_as_a_fraction_of_k1_while_the_finger_holds() {
+        let mut d = diagnosis();
+        let mut p = 150e3;
+        let leak = |p: f64| -0.05 * B_HAT * Leaks { orifice_conductance: 1e-10, mass_flow: 0.0 }.outflow(p, 0.3, 297.0);
+        let mut findings = Findings::default();
+        for k in 0..5000 {
+            // Make-up pulses of five periods whenever the pressure has fallen 2 kPa.
+            let command =
+                if p < 148e3 || (k % 1000 < 5 && p < 150e3) { ValveCommand::Fill } else { ValveCommand::Hold };
+            p += (leak(p) + if command == ValveCommand::Fill { model_rate(p, command) } else { 0.0 }) * H;
+            findings = d.step(p, command, &known());
+        }
+        assert!((findings.leak_ratio - 0.05).abs() < 0.0075, "{}", findings.leak_ratio);
+        assert_eq!(findings.faults, Faults::empty());
     }
 }
