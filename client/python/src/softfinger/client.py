@@ -504,7 +504,15 @@ def to_arrays(samples: list[wire.Telemetry]) -> dict[str, Any]:
         "t_s": np.array([s.t_ns * 1e-9 for s in samples]),
         "wake_latency_us": np.array([s.timing.wake_latency_ns / 1e3 for s in samples]),
     }
-    for field in ("setpoint_deg", "plan_deg", "theta_est_deg", "theta_true_deg", "p_ref_kpa", "p_meas_kpa"):
+    for field in (
+        "setpoint_deg",
+        "plan_deg",
+        "theta_est_deg",
+        "theta_true_deg",
+        "p_ref_kpa",
+        "p_meas_kpa",
+        "leak_ratio",
+    ):
         out[field] = np.array([[getattr(s.finger[i], field) for i in range(count)] for s in samples]).reshape(-1, count)
     for field in ("k1", "k2", "mode", "faults"):
         out[field] = np.array([[getattr(s.finger[i], field) for i in range(count)] for s in samples]).reshape(-1, count)
