@@ -13,7 +13,8 @@
 //!   both valves are closed: a pressure that rises then can only come through K1, and one that
 //!   falls faster than twice the largest leak allowed (and by `STUCK_OPEN_RATIO` of what K2 would
 //!   vent) is K2 open or a tube off. A pressure that rose while only K2 was open is K1 too, and so
-//!   is K2 an estimated leak of `OPEN_K2_LEAK` of its conductance.
+//!   is K2 a leak of `OPEN_K2_LEAK` of its conductance beyond what the valves' model error could
+//!   explain, even while the valves are busy (with K2 stuck open the controller holds K1 open).
 //! - **The leak**, as an orifice conductance to atmosphere over K1's: a mass balance over the
 //!   periods above `LEAK_MIN_PRESSURE_PA`, what the valves delivered (the model times K1's learned
 //!   gain, for K2 as well: what the two share, chamber volume and temperature, is learned through
@@ -58,7 +59,9 @@ const STUCK_OPEN_RATIO: f64 = 0.25;
 const NOTICEABLE_SIGMAS: f64 = 8.0;
 const NOTICEABLE_PA: f64 = 5e3;
 /// A leak of this fraction of K2's conductance or more is K2 open, or a tube off.
-const OPEN_K2_LEAK: f64 = 0.5;
+const OPEN_K2_LEAK: f64 = 0.3;
+/// How far the valves' learned flow may be from their true one, as a fraction.
+const MODEL_ERROR: f64 = 0.3;
 /// The leak estimate's memory, s.
 const LEAK_MEMORY_S: f64 = 0.15;
 /// Periods below this gauge pressure say nothing of a leak, Pa.
@@ -307,6 +310,19 @@ impl Diagnosis {
         self.leak_balance / self.leak_scale
     }
 
+    /// Whether air leaves as through `OPEN_K2_LEAK` of an open K2 or more, even while the valves are busy (K2
+    /// stuck open makes the controller hold K1 open): the balance, less what the valves' model
+    /// error (`MODEL_ERROR` of what they moved) and the chamber's compliance (what the pressure
+    /// moved) could account for.
+    fn open_k2_leak(&self) -> bool {
+        if self.leak_scale < LEAK_EVIDENCE_PA {
+            return false;
+        }
+        let explained = MODEL_ERROR * self.valve_activity + self.pressure_motion.abs();
+        let k2_ratio = self.valves.outlet.conductance / self.valves.inlet.conductance;
+        (self.leak_balance - explained) / self.leak_scale > OPEN_K2_LEAK * k2_ratio
+    }
+
     /// Mass flow out through an orifice of `ratio` times K1's conductance, at a gauge pressure.
     fn orifice_flow(&self, ratio: f64, gauge_pa: f64) -> f64 {
         let leak = Leaks { orifice_conductance: ratio * self.valves.inlet.conductance, mass_flow: 0.0 };
@@ -354,13 +370,13 @@ impl Diagnosis {
         let leak_ratio = self.leak_ratio();
         let suspect = |o: Opening| o.expected >= 0.5 * informative && o.moved < NO_FLOW_RATIO * o.expected;
         let persisted = self.leak_over_periods as f64 * self.period_s >= LEAK_PERSISTENCE_S;
-        if !faults.is_empty() || suspect(fill) || suspect(vent) || !persisted {
+        if !faults.is_empty() || suspect(fill) || suspect(vent) {
             // The leak balance assumes working valves: it says nothing while one may not be.
+        } else if self.open_k2_leak() {
+            faults |= Faults::K2_STUCK_OPEN | Faults::LEAK;
+        } else if !persisted {
         } else if leak_ratio > self.leak_limits.fault {
             faults |= Faults::LEAK;
-            if leak_ratio > OPEN_K2_LEAK * self.valves.outlet.conductance / self.valves.inlet.conductance {
-                faults |= Faults::K2_STUCK_OPEN;
-            }
         } else if leak_ratio > self.leak_limits.warn {
             faults |= Faults::LEAK_WARNING;
         }

@@ -579,6 +579,18 @@ mod tests {
     }
 
     #[test]
+    fn a_stuck_open_k2_is_found_while_the_controller_fills_against_it() {
+        use crate::sim::plant::{PlantEvent, PlantFault};
+        let (mut hand, mut ports) = rig(1, 16);
+        ports.commands[0].write(angle_command(30.0, 0));
+        run(&mut hand, &ports, 0, 5000);
+        hand.backend.hand.finger_mut(0).suffer(PlantEvent::Fault(PlantFault::K2Stuck(true)));
+        let t = run(&mut hand, &ports, 5000, 1000);
+        assert_ne!(t.finger[0].faults & fault::K2_STUCK_OPEN, 0, "{}", fault::describe(t.finger[0].faults));
+        assert_eq!(t.finger[0].mode, mode::FAULTED);
+    }
+
+    #[test]
     fn a_full_telemetry_queue_drops_samples_and_the_loop_runs_on() {
         let (mut hand, mut ports) = rig(1, 4);
         ports.commands[0].write(angle_command(20.0, 0));
