@@ -14,7 +14,8 @@
 //!   falls faster than twice the largest leak allowed (and by `STUCK_OPEN_RATIO` of what K2 would
 //!   vent) is K2 open or a tube off. A pressure that rose while only K2 was open is K1 too, and so
 //!   is K2 a leak of `OPEN_K2_LEAK` of its conductance beyond what the valves' model error could
-//!   explain, even while the valves are busy (with K2 stuck open the controller holds K1 open).
+//!   explain, even while the valves are busy (with K2 stuck open the controller holds K1 open),
+//!   on the leak's memory or on the valves' shorter one.
 //! - **The leak**, as an orifice conductance to atmosphere over K1's: a mass balance over the
 //!   periods above `LEAK_MIN_PRESSURE_PA`, what the valves delivered (the model times K1's learned
 //!   gain, for K2 as well: what the two share, chamber volume and temperature, is learned through
@@ -24,7 +25,8 @@
 //!   (not during a step, nor while following a sine), and a verdict needs it above its limit for
 //!   `LEAK_PERSISTENCE_S`.
 //!
-//! The verdicts are what the evidence shows now; the hand loop latches them. Plain numbers, no
+//! A verdict stands until the evidence has stopped showing it for `EVIDENCE_MEMORY_S` (evidence
+//! at a threshold does not make it blink); the hand loop may latch it. Plain numbers, no
 //! allocation, no clock: time is counted in control periods.
 
 use softfinger_shared::Faults;
@@ -129,6 +131,38 @@ struct Rest {
     leak_bound: f64,
 }
 
+/// A mass balance in pressure units (Pa, decayed sums over the periods above
+/// `LEAK_MIN_PRESSURE_PA`), with the true valves (the model times K1's learned gain).
+#[derive(Clone, Copy, Debug, Default)]
+struct Balance {
+    /// What the valves delivered less what the pressure shows.
+    unexplained: f64,
+    /// What an orifice of K1's size would have drained.
+    scale: f64,
+    /// What the valves moved, counted positive.
+    activity: f64,
+    /// The pressure's net change.
+    motion: f64,
+}
+
+impl Balance {
+    fn add(&mut self, keep: f64, delivered_pa: f64, step_pa: f64, unit_drain_pa: f64) {
+        self.unexplained = keep * self.unexplained + delivered_pa - step_pa;
+        self.activity = keep * self.activity + delivered_pa.abs();
+        self.motion = keep * self.motion + step_pa;
+        self.scale = keep * self.scale + unit_drain_pa;
+    }
+
+    /// Whether, once a K1-sized orifice would have drained `evidence_pa`, the air unexplained
+    /// beyond what the valves' model error (`MODEL_ERROR` of what they moved) and the chamber's
+    /// compliance (what the pressure moved) could account for is `OPEN_K2_LEAK` of an open K2
+    /// (`k2_ratio` of K1's size) or more.
+    fn open_k2(&self, k2_ratio: f64, evidence_pa: f64) -> bool {
+        let explained = MODEL_ERROR * self.activity + self.motion.abs();
+        self.scale >= evidence_pa && (self.unexplained - explained) / self.scale > OPEN_K2_LEAK * k2_ratio
+    }
+}
+
 /// The diagnosis of one finger.
 #[derive(Clone, Debug)]
 pub struct Diagnosis {
@@ -150,15 +184,17 @@ pub struct Diagnosis {
     fill: Opening,
     vent: Opening,
     rest: Rest,
-    /// The leak balance: delivered less measured, a K1-sized orifice's drain, and what the valves
-    /// moved (each counted positive), Pa.
-    leak_balance: f64,
-    leak_scale: f64,
-    valve_activity: f64,
-    /// The pressure's net change over the memory, Pa.
-    pressure_motion: f64,
+    /// The mass balance over `LEAK_MEMORY_S`, which estimates the leak,
+    leak: Balance,
+    /// and over `EVIDENCE_MEMORY_S`, which finds an open K2 as fast as the valves' evidence.
+    fast: Balance,
     /// Periods the estimate has stayed above `leak_warn` in a row.
     leak_over_periods: u32,
+    /// The faults shown, the periods for which the evidence has not shown them all, and how many
+    /// such periods end them.
+    shown: Faults,
+    unshown_periods: u32,
+    hold_periods: u32,
 }
 
 impl Diagnosis {
@@ -183,11 +219,12 @@ impl Diagnosis {
             fill: Opening::default(),
             vent: Opening::default(),
             rest: Rest::default(),
-            leak_balance: 0.0,
-            leak_scale: 0.0,
-            valve_activity: 0.0,
-            pressure_motion: 0.0,
+            leak: Balance::default(),
+            fast: Balance::default(),
             leak_over_periods: 0,
+            shown: Faults::empty(),
+            unshown_periods: 0,
+            hold_periods: (EVIDENCE_MEMORY_S / period_s).ceil() as u32,
         }
     }
 
@@ -197,10 +234,11 @@ impl Diagnosis {
         (self.fill, self.vent, self.rest) = (Opening::default(), Opening::default(), Rest::default());
         self.forget_leak();
         self.leak_over_periods = 0;
+        (self.shown, self.unshown_periods) = (Faults::empty(), 0);
     }
 
     fn forget_leak(&mut self) {
-        (self.leak_balance, self.leak_scale, self.valve_activity, self.pressure_motion) = (0.0, 0.0, 0.0, 0.0);
+        (self.leak, self.fast) = (Balance::default(), Balance::default());
     }
 
     /// One period: the measured gauge pressure (Pa), the command issued this period, and what is
@@ -216,7 +254,8 @@ impl Diagnosis {
             Some(previous) if measured_pa.is_finite() && previous.is_finite() => measured_pa - previous,
             _ => {
                 (self.since_fill_issued, self.since_vent_issued) = (u32::MAX, u32::MAX);
-                return self.findings(known);
+                let now = self.findings(known);
+                return self.hold(now);
             }
         };
         let p = previous.unwrap_or(measured_pa).max(0.0);
@@ -281,46 +320,70 @@ impl Diagnosis {
         self.since_vent_issued = count(self.since_vent_issued, ValveCommand::Vent);
 
         if p > LEAK_MIN_PRESSURE_PA {
-            let k = self.keep_leak;
-            self.leak_balance = k * self.leak_balance + known.gain[0] * delivered_pa - step_pa;
-            self.valve_activity = k * self.valve_activity + (known.gain[0] * delivered_pa).abs();
-            self.pressure_motion = k * self.pressure_motion + step_pa;
             // An orifice of K1's size drains as the model says times K1's learned gain (chamber
             // volume and temperature act on both alike): the leak is a fraction of the true K1.
-            self.leak_scale = k * self.leak_scale + known.gain[0] * unit_drain_pa;
+            let (true_delivered_pa, true_drain_pa) = (known.gain[0] * delivered_pa, known.gain[0] * unit_drain_pa);
+            self.leak.add(self.keep_leak, true_delivered_pa, step_pa, true_drain_pa);
+            // The short memory counts only the periods whose air is known: not the first of an
+            // opening of K1 (a valve slower than believed has not flowed yet), nor those just
+            // after one of K2 (it may still flow).
+            let known_flow = match delivered {
+                ValveCommand::Fill => flowing,
+                ValveCommand::Hold => vent_settled,
+                ValveCommand::Vent => true,
+            };
+            if known_flow {
+                self.fast.add(self.keep_evidence, true_delivered_pa, step_pa, true_drain_pa);
+            }
         }
         self.leak_over_periods =
             if self.leak_ratio() > self.leak_limits.warn { self.leak_over_periods.saturating_add(1) } else { 0 };
         let findings = self.findings(known);
-        if findings.faults.intersects(VALVE_FAULTS) {
-            // What a valve that does not work fails to move is no leak: the balance starts again.
+        if findings.faults.intersects(VALVE_FAULTS) && !findings.faults.contains(Faults::LEAK) {
+            // What a valve that does not work fails to move is no leak: the balance starts again
+            // (unless it is the balance that found K2 open).
             self.forget_leak();
         }
-        findings
+        self.hold(findings)
+    }
+
+    /// What is shown: a fault stands until the evidence has not shown all that is shown for
+    /// `EVIDENCE_MEMORY_S`, so that evidence hovering at a threshold does not make it blink.
+    fn hold(&mut self, now: Findings) -> Findings {
+        if now.faults.contains(self.shown) {
+            self.shown = now.faults;
+            self.unshown_periods = 0;
+        } else {
+            self.unshown_periods += 1;
+            if self.unshown_periods >= self.hold_periods {
+                (self.shown, self.unshown_periods) = (now.faults, 0);
+            }
+        }
+        Findings { faults: self.shown | now.faults, ..now }
     }
 
     /// The leak estimate (NaN until there is evidence enough, and while the valves move much more
     /// air than a leak: their model's error would pass for one).
     fn leak_ratio(&self) -> f64 {
-        let busy = self.valve_activity > LEAK_ACTIVITY.max(2.0 * self.leak_limits.fault) * self.leak_scale
-            || self.pressure_motion.abs() > LEAK_STILL * self.leak_scale;
-        if self.leak_scale < LEAK_EVIDENCE_PA || busy {
+        let b = &self.leak;
+        let busy = b.activity > LEAK_ACTIVITY.max(2.0 * self.leak_limits.fault) * b.scale
+            || b.motion.abs() > LEAK_STILL * b.scale;
+        if b.scale < LEAK_EVIDENCE_PA || busy {
             return f64::NAN;
         }
-        self.leak_balance / self.leak_scale
+        b.unexplained / b.scale
     }
 
-    /// Whether air leaves as through `OPEN_K2_LEAK` of an open K2 or more, even while the valves are busy (K2
-    /// stuck open makes the controller hold K1 open): the balance, less what the valves' model
-    /// error (`MODEL_ERROR` of what they moved) and the chamber's compliance (what the pressure
-    /// moved) could account for.
-    fn open_k2_leak(&self) -> bool {
-        if self.leak_scale < LEAK_EVIDENCE_PA {
-            return false;
-        }
-        let explained = MODEL_ERROR * self.valve_activity + self.pressure_motion.abs();
+    /// Whether air leaves as through `OPEN_K2_LEAK` of an open K2 or more, even while the valves
+    /// are busy (K2 stuck open makes the controller hold K1 open), on either memory once a K1-sized
+    /// orifice would have drained `evidence_pa` over it.
+    /// The short memory decides only once K1 has been seen to move air (else a K1 that moves
+    /// none would pass for air that leaves).
+    fn open_k2_leak(&self, evidence_pa: f64) -> bool {
         let k2_ratio = self.valves.outlet.conductance / self.valves.inlet.conductance;
-        (self.leak_balance - explained) / self.leak_scale > OPEN_K2_LEAK * k2_ratio
+        let fill = self.fill;
+        let k1_works = fill.expected >= 0.5 * evidence_pa && fill.moved >= NO_FLOW_RATIO * fill.expected;
+        self.leak.open_k2(k2_ratio, LEAK_EVIDENCE_PA) || (k1_works && self.fast.open_k2(k2_ratio, evidence_pa))
     }
 
     /// Mass flow out through an orifice of `ratio` times K1's conductance, at a gauge pressure.
@@ -372,7 +435,7 @@ impl Diagnosis {
         let persisted = self.leak_over_periods as f64 * self.period_s >= LEAK_PERSISTENCE_S;
         if !faults.is_empty() || suspect(fill) || suspect(vent) {
             // The leak balance assumes working valves: it says nothing while one may not be.
-        } else if self.open_k2_leak() {
+        } else if self.open_k2_leak(informative) {
             faults |= Faults::K2_STUCK_OPEN | Faults::LEAK;
         } else if !persisted {
         } else if leak_ratio > self.leak_limits.fault {
@@ -469,6 +532,29 @@ mod tests {
         let k1_open = |p, _| model_rate(p, ValveCommand::Fill);
         let found = first(&mut d, &mut p, ValveCommand::Hold, 200, Faults::K1_STUCK_OPEN, k1_open);
         assert!(found.is_some_and(|k| k < 100), "found at {found:?}");
+    }
+
+    #[test]
+    fn an_open_k2_is_found_while_k1_fills_against_it() {
+        let mut d = diagnosis();
+        let mut p = 150e3;
+        let mut history = CommandHistory::default();
+        let (mut found, mut command) = (None, ValveCommand::Hold);
+        for k in 0..400 {
+            // A controller that holds 150 kPa within ±3 kPa, K2 open throughout.
+            if p < 147e3 {
+                command = ValveCommand::Fill;
+            } else if p > 153e3 {
+                command = ValveCommand::Hold;
+            }
+            let delivered = history.delivered(5, 0);
+            history.push(command);
+            p += (model_rate(p, delivered) - model_rate(p, ValveCommand::Vent).abs()) * H;
+            if d.step(p, command, &known()).faults.contains(Faults::K2_STUCK_OPEN) && found.is_none() {
+                found = Some(k);
+            }
+        }
+        assert!(found.is_some_and(|k| k < 100), "found at {found:?} (of 0.2 ms periods)");
     }
 
     #[test]

@@ -585,7 +585,8 @@ mod tests {
         ports.commands[0].write(angle_command(30.0, 0));
         run(&mut hand, &ports, 0, 5000);
         hand.backend.hand.finger_mut(0).suffer(PlantEvent::Fault(PlantFault::K2Stuck(true)));
-        let t = run(&mut hand, &ports, 5000, 1000);
+        // Within 30 ms (150 periods of 0.2 ms).
+        let t = run(&mut hand, &ports, 5000, 150);
         assert_ne!(t.finger[0].faults & fault::K2_STUCK_OPEN, 0, "{}", fault::describe(t.finger[0].faults));
         assert_eq!(t.finger[0].mode, mode::FAULTED);
     }
