@@ -132,10 +132,18 @@ fn hold_until(
     done: impl Fn(&softfinger_shared::Telemetry) -> bool,
 ) -> softfinger_shared::Telemetry {
     let deadline = Instant::now() + Duration::from_secs(30);
-    let mut run = 0;
+    let (mut run, mut last) = (0, None);
     loop {
-        assert!(Instant::now() < deadline, "never: {what}");
+        if Instant::now() >= deadline {
+            let faults: Vec<String> = last
+                .iter()
+                .flat_map(|s: &softfinger_shared::Telemetry| s.finger.iter())
+                .map(|f| format!("mode {} {}", f.mode, softfinger_shared::fault::describe(f.faults)))
+                .collect();
+            panic!("never: {what}; the fingers last: {faults:?}");
+        }
         while let Some(sample) = telemetry.receive().unwrap() {
+            last = Some(*sample);
             run = if done(&sample) { run + 1 } else { 0 };
             if run >= samples {
                 return *sample;
@@ -179,29 +187,10 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("faults.toml");
     std::fs::write(&scenario, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k1_stuck_closed\"\n").unwrap();
-    let daemon = Daemon::start_with(
-        format!("t{}_scenario", std::process::id()),
-        &["--scenario", scenario.to_str().unwrap(), "--finger", "index"],
-    );
-    let mut hand = daemon.connect();
-    let telemetry = hand.telemetry().unwrap();
-    hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
-    hand.command("middle", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
-    let sample = hold_until(&telemetry, 200, "middle at 30°", |s| near(s, 2, 30.0));
-    let index = &sample.finger[1];
-    assert!(index.k1 == 1 && index.p_meas_kpa < 1.0, "index asks for air that never comes: {index:?}");
-    // The diagnosis reports it; by default it does not act on it.
-    assert_ne!(index.faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{index:?}");
-    assert_eq!((index.mode, sample.finger[2].faults), (mode::TRACKING, 0), "middle is healthy");
-
-    // With the findings latched, index goes to its safe action and a fault event says so.
-    let config = dir.path().join("latched.toml");
-    let fingers: String =
-        ["thumb", "index", "middle"].iter().map(|f| format!("[[finger]]\nname = \"{f}\"\n")).collect();
-    std::fs::write(&config, format!("[finger_defaults.diagnosis]\nlatch = true\n{fingers}")).unwrap();
+    // By default the findings latch: index goes to its safe action and a fault event says so.
     let latched = Daemon::start_with(
         format!("t{}_scenario_latched", std::process::id()),
-        &["--config", config.to_str().unwrap(), "--scenario", scenario.to_str().unwrap(), "--finger", "index"],
+        &["--scenario", scenario.to_str().unwrap(), "--finger", "index"],
     );
     let mut hand = latched.connect();
     let telemetry = hand.telemetry().unwrap();
@@ -217,6 +206,25 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
         seen.extend(events.wait(Duration::from_millis(100)).unwrap());
     }
     assert!(seen.contains(&softfinger_shared::event::FAULT), "a fault event: {seen:?}");
+
+    // With `latch = false` the diagnosis reports it and does not act on it.
+    let config = dir.path().join("reported.toml");
+    let fingers: String =
+        ["thumb", "index", "middle"].iter().map(|f| format!("[[finger]]\nname = \"{f}\"\n")).collect();
+    std::fs::write(&config, format!("[finger_defaults.diagnosis]\nlatch = false\n{fingers}")).unwrap();
+    let reported = Daemon::start_with(
+        format!("t{}_scenario", std::process::id()),
+        &["--config", config.to_str().unwrap(), "--scenario", scenario.to_str().unwrap(), "--finger", "index"],
+    );
+    let mut hand = reported.connect();
+    let telemetry = hand.telemetry().unwrap();
+    hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
+    hand.command("middle", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
+    let sample = hold_until(&telemetry, 200, "middle at 30°", |s| near(s, 2, 30.0));
+    let index = &sample.finger[1];
+    assert!(index.k1 == 1 && index.p_meas_kpa < 1.0, "index asks for air that never comes: {index:?}");
+    assert_ne!(index.faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{index:?}");
+    assert_eq!((index.mode, sample.finger[2].faults), (mode::TRACKING, 0), "middle is healthy");
 
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k3_stuck\"\n").unwrap();

@@ -34,25 +34,13 @@ fn the_default_controller_holds_over_the_sweep() {
         assert!(o.sine_rms_error_deg <= envelope::SINE_RMS_DEG, "{}: sine {}", r.plant.name, o.sine_rms_error_deg);
         assert!(o.leak_error_deg <= envelope::LEAK_ERROR_DEG, "{}: leak {}", r.plant.name, o.leak_error_deg);
     }
-    // The diagnosis holds on the nominal plant, each range alone and the plausible rig; plants that
-    // combine departures still raise false alarms (README, "Diagnosis"), counted here.
-    let alarm = |r: &&PlantResult| r.ours.diagnosis_faults != 0;
-    let describe =
-        |r: &PlantResult| format!("{}: {}", r.plant.name, softfinger_shared::fault::describe(r.ours.diagnosis_faults));
-    let combined: Vec<&PlantResult> = robustness::combined(&results).collect();
-    let single: Vec<String> = results
+    // The diagnosis finds nothing on any of these healthy plants (README, "Diagnosis").
+    let alarms: Vec<String> = results
         .iter()
-        .filter(|r| !combined.iter().any(|c| c.plant.name == r.plant.name) || r.plant.name == "plausible rig")
-        .filter(alarm)
-        .map(describe)
+        .filter(|r| r.ours.diagnosis_faults != 0)
+        .map(|r| format!("{}: {}", r.plant.name, softfinger_shared::fault::describe(r.ours.diagnosis_faults)))
         .collect();
-    assert!(single.is_empty(), "the diagnosis found faults on healthy plants: {single:#?}");
-    let combined_alarms: Vec<String> = combined.iter().copied().filter(alarm).map(describe).collect();
-    eprintln!(
-        "diagnosis: false alarms on {} of {} combined plants: {combined_alarms:#?}",
-        combined_alarms.len(),
-        combined.len()
-    );
+    assert!(alarms.is_empty(), "the diagnosis found faults on healthy plants: {alarms:#?}");
     let nominal = &results[0];
     assert_eq!(nominal.plant.name, "nominal");
     assert!(robustness::check(nominal).is_empty(), "nominal: {:?}", robustness::check(nominal));

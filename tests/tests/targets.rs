@@ -23,6 +23,14 @@ fn built_in(name: &str) -> Scenario {
     Scenario::built_in(name).unwrap()
 }
 
+/// The plant is healthy: the diagnosis finds nothing in any run.
+fn assert_no_finding(runs: &[Metrics], name: &str) {
+    for m in runs {
+        let faults = softfinger_shared::fault::describe(m.diagnosis_faults);
+        assert_eq!(m.diagnosis_faults, 0, "{name}: the diagnosis found {faults} on a healthy plant");
+    }
+}
+
 #[test]
 fn step_meets_the_must_targets() {
     let r = runs(&built_in("step"), ControllerKind::AsmcEso, None);
@@ -35,11 +43,14 @@ fn step_meets_the_must_targets() {
     assert!(overshoot <= 0.25, "overshoot {overshoot}°");
     assert!(settling <= 0.20, "2 % settling {settling} s");
     assert!(openings <= 80.0, "{openings} openings per second");
+    assert_no_finding(&r, "step");
 }
 
 #[test]
 fn sine_meets_the_must_target() {
-    let rms = mean(&runs(&built_in("sine"), ControllerKind::AsmcEso, None), |m| m.sine_rms_error_deg);
+    let r = runs(&built_in("sine"), ControllerKind::AsmcEso, None);
+    assert_no_finding(&r, "sine");
+    let rms = mean(&r, |m| m.sine_rms_error_deg);
     eprintln!("sine: RMS {rms:.4}°");
     assert!(rms <= 0.10, "RMS error {rms}°");
 }
@@ -47,7 +58,9 @@ fn sine_meets_the_must_target() {
 #[test]
 fn leak_meets_the_must_target_at_both_supplies() {
     for supply in [380.0, 420.0] {
-        let error = mean(&runs(&built_in("leak"), ControllerKind::AsmcEso, Some(supply)), |m| m.steady_error_deg);
+        let r = runs(&built_in("leak"), ControllerKind::AsmcEso, Some(supply));
+        assert_no_finding(&r, "leak");
+        let error = mean(&r, |m| m.steady_error_deg);
         eprintln!("leak at {supply} kPa: {error:.4}°");
         assert!(error <= 0.08, "leak error {error}° at {supply} kPa");
     }
@@ -128,6 +141,7 @@ fn other_sequences_meet_the_must_targets() {
             .flat_map(|m| m.steps.iter().filter(|s| (s.to_deg - s.from_deg).abs() >= 10.0).map(|s| s.settling_time_s))
             .fold(0.0, f64::max);
         let openings = mean(&r, openings_per_s);
+        assert_no_finding(&r, &name);
         eprintln!(
             "{name}: steady {steady:.4}° overshoot {overshoot:.4}° worst settling {settling:.4} s openings {openings:.1}/s"
         );

@@ -252,10 +252,9 @@ config_table! {
     pub struct DiagnosisConfig {
         /// Latch what the diagnosis finds (valves, supply, leak above `leak_fault`): the finger goes
         /// to its safe action until cleared, and with K1 stuck open it vents whatever its safe
-        /// action. False reports the findings in telemetry and status without acting on them: on
-        /// rigs that depart from their model in several ways at once the diagnosis still raises
-        /// false alarms (README, "Diagnosis").
-        latch: bool = false, Range::Any;
+        /// action. False reports the findings in telemetry and status without acting on them (for
+        /// a rig whose findings are being checked by hand, README "Diagnosis").
+        latch: bool = true, Range::Any;
         /// A leak estimated above this orifice conductance, as a fraction of K1's
         /// (`model.valve_conductance`), shows as a warning (`leak above leak_warn`, not latched).
         leak_warn: f64 = 0.1, Range::Within(0.0, 10.0);

@@ -43,6 +43,9 @@ const EVIDENCE_MEMORY_S: f64 = 0.02;
 /// says nothing of its flow, and no rest begins before this long after the last opening's
 /// believed end.
 const TAIL_S: f64 = 0.0025;
+/// The pressure is smoothed over this long, s, so that the noise of single readings does not
+/// pass for a valve's doing (a first-order low-pass; its lag is within `TAIL_S`).
+const SMOOTHING_S: f64 = 0.001;
 /// The sensor noise assumed until it has been measured, Pa.
 const UNMEASURED_NOISE_PA: f64 = 1e3;
 /// The evidence decides once the model's share is worth this much,
@@ -174,7 +177,9 @@ pub struct Diagnosis {
     keep_leak: f64,
     tail_periods: u32,
     history: CommandHistory,
+    /// The pressure smoothed over `SMOOTHING_S`, Pa, and the share of a new reading in it.
     last_pa: Option<f64>,
+    smoothing: f64,
     /// What reached the chamber last period, and for how many periods in a row.
     last_delivered: ValveCommand,
     delivered_run: u32,
@@ -212,6 +217,7 @@ impl Diagnosis {
             tail_periods: (TAIL_S / period_s).ceil() as u32,
             history: CommandHistory::default(),
             last_pa: None,
+            smoothing: (period_s / SMOOTHING_S).min(1.0),
             last_delivered: ValveCommand::Hold,
             delivered_run: 0,
             since_fill_issued: u32::MAX,
@@ -249,10 +255,15 @@ impl Diagnosis {
         // The command that reached the chamber over the last period (as the observer sees it).
         let delivered = self.history.delivered(delay, lag);
         self.history.push(issued);
-        let previous = self.last_pa.replace(measured_pa);
+        let previous = self.last_pa;
         let step_pa = match previous {
-            Some(previous) if measured_pa.is_finite() && previous.is_finite() => measured_pa - previous,
+            Some(previous) if measured_pa.is_finite() && previous.is_finite() => {
+                let step_pa = self.smoothing * (measured_pa - previous);
+                self.last_pa = Some(previous + step_pa);
+                step_pa
+            }
             _ => {
+                self.last_pa = Some(measured_pa);
                 (self.since_fill_issued, self.since_vent_issued) = (u32::MAX, u32::MAX);
                 let now = self.findings(known);
                 return self.hold(now);
@@ -386,6 +397,16 @@ impl Diagnosis {
         self.leak.open_k2(k2_ratio, LEAK_EVIDENCE_PA) || (k1_works && self.fast.open_k2(k2_ratio, evidence_pa))
     }
 
+    /// Whether the pressure, while the valves rested, fell by less than half of what a leak of
+    /// `leak_ratio` would have drained then, beyond its smoothed noise: air that the balance
+    /// misses but the rest does not is no leak (pulses shorter than the valve's true minimum move
+    /// none, for one).
+    fn still_at_rest(&self, leak_ratio: f64, known: &LearnedValves) -> bool {
+        let rest_drain_pa = known.gain[0] * self.rest.leak_bound / self.leak_limits.fault;
+        let noise_pa = known.noise_pa * (2.0 * self.smoothing / (2.0 - self.smoothing)).sqrt();
+        -self.rest.moved + 4.0 * noise_pa < 0.5 * leak_ratio * rest_drain_pa
+    }
+
     /// Mass flow out through an orifice of `ratio` times K1's conductance, at a gauge pressure.
     fn orifice_flow(&self, ratio: f64, gauge_pa: f64) -> f64 {
         let leak = Leaks { orifice_conductance: ratio * self.valves.inlet.conductance, mass_flow: 0.0 };
@@ -437,7 +458,7 @@ impl Diagnosis {
             // The leak balance assumes working valves: it says nothing while one may not be.
         } else if self.open_k2_leak(informative) {
             faults |= Faults::K2_STUCK_OPEN | Faults::LEAK;
-        } else if !persisted {
+        } else if !persisted || self.still_at_rest(leak_ratio, known) {
         } else if leak_ratio > self.leak_limits.fault {
             faults |= Faults::LEAK;
         } else if leak_ratio > self.leak_limits.warn {
@@ -572,5 +593,49 @@ mod tests {
         }
         assert!((findings.leak_ratio - 0.05).abs() < 0.0075, "{}", findings.leak_ratio);
         assert_eq!(findings.faults, Faults::empty());
+    }
+
+    /// The findings after 1 s of holding 150 kPa with make-up pulses against a leak of `ratio`.
+    fn holding_against(ratio: f64) -> Findings {
+        let mut d = diagnosis();
+        let mut p = 150e3;
+        let leak =
+            |p: f64| -ratio * B_HAT * Leaks { orifice_conductance: 1e-10, mass_flow: 0.0 }.outflow(p, 0.3, 297.0);
+        let (mut findings, mut command) = (Findings::default(), ValveCommand::Hold);
+        let mut history = CommandHistory::default();
+        for _ in 0..5000 {
+            if p < 148e3 {
+                command = ValveCommand::Fill;
+            } else if p > 150e3 {
+                command = ValveCommand::Hold;
+            }
+            let delivered = history.delivered(5, 0);
+            history.push(command);
+            p += (leak(p) + if delivered == ValveCommand::Fill { model_rate(p, delivered) } else { 0.0 }) * H;
+            findings = d.step(p, command, &known());
+        }
+        findings
+    }
+
+    #[test]
+    fn a_leak_above_leak_warn_is_a_warning_and_above_leak_fault_a_fault() {
+        let findings = holding_against(0.15);
+        assert_eq!(findings.faults, Faults::LEAK_WARNING, "{findings:?}");
+        let findings = holding_against(0.4);
+        assert_eq!(findings.faults, Faults::LEAK, "{findings:?}");
+    }
+
+    #[test]
+    fn pulses_that_move_no_air_while_the_pressure_stays_are_no_leak() {
+        // The balance counts the air of every commanded pulse, but these are shorter than the
+        // valve's true minimum: none arrives, and the pressure stays where it is.
+        let mut d = diagnosis();
+        let mut findings = Findings::default();
+        for k in 0..5000 {
+            let command = if k % 100 < 6 { ValveCommand::Fill } else { ValveCommand::Hold };
+            findings = d.step(150e3, command, &known());
+        }
+        assert!(findings.leak_ratio > 0.1, "the balance alone would call it a leak: {findings:?}");
+        assert_eq!(findings.faults, Faults::empty(), "{findings:?}");
     }
 }

@@ -36,6 +36,8 @@ pub struct Metrics {
     pub openings_per_s_k1: f64,
     pub openings_per_s_k2: f64,
     pub max_pressure_kpa: f64,
+    /// Every fault bit the diagnosis found in any period (a healthy plant: none).
+    pub diagnosis_faults: u32,
     pub steps: Vec<StepMetrics>,
 }
 
@@ -75,6 +77,7 @@ pub fn compute(rows: &[Row], scenario: &Scenario) -> Metrics {
         openings_per_s_k1: count_openings(|r| r.k1) as f64 / duration,
         openings_per_s_k2: count_openings(|r| r.k2) as f64 / duration,
         max_pressure_kpa: rows.iter().map(|r| r.p_kpa).fold(0.0, f64::max),
+        diagnosis_faults: rows.iter().fold(0, |all, r| all | r.faults),
         steps,
     }
 }

@@ -186,16 +186,12 @@ pub fn figures(config: &Config, plant: &Variation, law: ControllerKind, seeds: &
     let [step, sine, leak] = scenarios(plant.leak_ratio());
     let finger = &config.fingers[0];
     let supply_kpa = plant.supply_kpa();
-    let faults = std::sync::atomic::AtomicU32::new(0);
     let run = |scenario: &Scenario| -> Vec<Metrics> {
         seeds
             .iter()
             .map(|&seed| {
                 let setup = Setup { config, finger, law, supply_kpa, seed };
-                let rows = runner::run_collect(&setup, scenario).0;
-                let found = rows.iter().fold(0, |all, row| all | row.faults);
-                faults.fetch_or(found, std::sync::atomic::Ordering::Relaxed);
-                metrics::compute(&rows, scenario)
+                metrics::compute(&runner::run_collect(&setup, scenario).0, scenario)
             })
             .collect()
     };
@@ -209,7 +205,10 @@ pub fn figures(config: &Config, plant: &Variation, law: ControllerKind, seeds: &
         sine_rms_error_deg: figure(&sine_runs, |m| m.sine_rms_error_deg),
         sine_openings_per_s: figure(&sine_runs, openings_per_s),
         leak_error_deg: figure(&leak_runs, |m| m.steady_error_deg),
-        diagnosis_faults: faults.into_inner(),
+        diagnosis_faults: [&step_runs, &sine_runs, &leak_runs]
+            .iter()
+            .flat_map(|runs| runs.iter())
+            .fold(0, |all, m| all | m.diagnosis_faults),
     }
 }
 
