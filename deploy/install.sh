@@ -17,8 +17,9 @@ install -m 0644 deploy/99-softfinger.rules /etc/udev/rules.d/99-softfinger.rules
 udevadm control --reload && udevadm trigger --subsystem-match=gpio --subsystem-match=spidev --subsystem-match=i2c-dev
 install -d -m 0755 /etc/softfinger
 [ -e /etc/softfinger/hand.toml ] || install -m 0644 config/rpi-hand.toml /etc/softfinger/hand.toml
-install -m 0755 target/release/fingerd target/release/fingerctl /usr/local/bin/
-/usr/local/bin/fingerd check-config /etc/softfinger/hand.toml
+# Where the package puts them, and the unit looks for them.
+install -m 0755 target/release/fingerd target/release/fingerctl /usr/bin/
+/usr/bin/fingerd check-config /etc/softfinger/hand.toml
 install -m 0644 deploy/fingerd.service /etc/systemd/system/fingerd.service
 # The Zenoh bridge, if it was built (cargo build --release -p softfinger-zenoh): installed, not
 # enabled, since it opens a network port (docs/zenoh.md).

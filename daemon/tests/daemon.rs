@@ -397,9 +397,18 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
         assert_eq!(reply.reason_code, expected, "{setpoint:?}: {}", reply.reason_text());
         assert_eq!(reply.epoch, hand.epoch(), "every reply names the daemon's epoch");
     }
-    let status = hand.status(Duration::from_secs(2)).unwrap();
+    // The counts reach the status at its next publish (10 Hz): wait for it, as a slow machine
+    // (the arm64 emulator) may take a few.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let status = loop {
+        let status = hand.status(Duration::from_secs(2)).unwrap();
+        if status.finger[3].setpoints_refused >= 5 || Instant::now() >= deadline {
+            break status;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
     assert_eq!(status.finger[3].setpoints_accepted, 1);
-    assert!(status.finger[3].setpoints_refused >= 5);
+    assert!(status.finger[3].setpoints_refused >= 5, "{:?}", status.finger[3]);
 
     // A protocol-1 client, publishing setpoints: each one is refused, with where to go instead.
     let legacy = node
