@@ -1,5 +1,5 @@
-//! What is wrong with a finger's pneumatics, from its pressure and the valve commands that reached
-//! it, every period. Each kind of evidence is a sum with an exponential memory of
+//! What is wrong with a finger's pneumatics, from its pressure (smoothed over `SMOOTHING_S`) and
+//! the valve commands that reached it, every period. Each kind of evidence is a sum with an exponential memory of
 //! `EVIDENCE_MEMORY_S`; a verdict needs the model's share to be worth `INFORMATIVE_PA` plus
 //! `INFORMATIVE_SIGMAS` of the sensor's noise.
 //! - **A valve that moves no air.** While an opening of K1 (or K2) reaches the chamber, past its
@@ -23,7 +23,8 @@
 //!   would drain (the model's times the same gain), with a memory of `LEAK_MEMORY_S`. It is
 //!   reported only while the valves move little more than a leak makes them and the pressure stays
 //!   (not during a step, nor while following a sine), and a verdict needs it above its limit for
-//!   `LEAK_PERSISTENCE_S`.
+//!   `LEAK_PERSISTENCE_S`, and the pressure to fall while the valves rest as such a leak would
+//!   make it.
 //!
 //! A verdict stands until the evidence has stopped showing it for `EVIDENCE_MEMORY_S` (evidence
 //! at a threshold does not make it blink); the hand loop may latch it. Plain numbers, no
@@ -555,26 +556,31 @@ mod tests {
         assert!(found.is_some_and(|k| k < 100), "found at {found:?}");
     }
 
+    /// The findings of each period of a controller that keeps the chamber, from 150 kPa, between
+    /// `low_pa` and `high_pa` (K1 opens below, closes above) while `outflow(p)` Pa/s leaves it.
+    fn held_between(low_pa: f64, high_pa: f64, periods: usize, outflow: impl Fn(f64) -> f64) -> Vec<Findings> {
+        let (mut d, mut p) = (diagnosis(), 150e3);
+        let (mut history, mut command) = (CommandHistory::default(), ValveCommand::Hold);
+        (0..periods)
+            .map(|_| {
+                if p < low_pa {
+                    command = ValveCommand::Fill;
+                } else if p > high_pa {
+                    command = ValveCommand::Hold;
+                }
+                let delivered = history.delivered(5, 0);
+                history.push(command);
+                p += (model_rate(p, delivered) - outflow(p)) * H;
+                d.step(p, command, &known())
+            })
+            .collect()
+    }
+
     #[test]
     fn an_open_k2_is_found_while_k1_fills_against_it() {
-        let mut d = diagnosis();
-        let mut p = 150e3;
-        let mut history = CommandHistory::default();
-        let (mut found, mut command) = (None, ValveCommand::Hold);
-        for k in 0..400 {
-            // A controller that holds 150 kPa within ±3 kPa, K2 open throughout.
-            if p < 147e3 {
-                command = ValveCommand::Fill;
-            } else if p > 153e3 {
-                command = ValveCommand::Hold;
-            }
-            let delivered = history.delivered(5, 0);
-            history.push(command);
-            p += (model_rate(p, delivered) - model_rate(p, ValveCommand::Vent).abs()) * H;
-            if d.step(p, command, &known()).faults.contains(Faults::K2_STUCK_OPEN) && found.is_none() {
-                found = Some(k);
-            }
-        }
+        // Holding 150 kPa within ±3 kPa, K2 open throughout.
+        let findings = held_between(147e3, 153e3, 400, |p| model_rate(p, ValveCommand::Vent).abs());
+        let found = findings.iter().position(|f| f.faults.contains(Faults::K2_STUCK_OPEN));
         assert!(found.is_some_and(|k| k < 100), "found at {found:?} (of 0.2 ms periods)");
     }
 
@@ -595,26 +601,11 @@ mod tests {
         assert_eq!(findings.faults, Faults::empty());
     }
 
-    /// The findings after 1 s of holding 150 kPa with make-up pulses against a leak of `ratio`.
+    /// The findings after 1 s of holding 148–150 kPa with make-up pulses against a leak of `ratio`.
     fn holding_against(ratio: f64) -> Findings {
-        let mut d = diagnosis();
-        let mut p = 150e3;
-        let leak =
-            |p: f64| -ratio * B_HAT * Leaks { orifice_conductance: 1e-10, mass_flow: 0.0 }.outflow(p, 0.3, 297.0);
-        let (mut findings, mut command) = (Findings::default(), ValveCommand::Hold);
-        let mut history = CommandHistory::default();
-        for _ in 0..5000 {
-            if p < 148e3 {
-                command = ValveCommand::Fill;
-            } else if p > 150e3 {
-                command = ValveCommand::Hold;
-            }
-            let delivered = history.delivered(5, 0);
-            history.push(command);
-            p += (leak(p) + if delivered == ValveCommand::Fill { model_rate(p, delivered) } else { 0.0 }) * H;
-            findings = d.step(p, command, &known());
-        }
-        findings
+        let leak = Leaks { orifice_conductance: 1e-10, mass_flow: 0.0 };
+        let findings = held_between(148e3, 150e3, 5000, |p| ratio * B_HAT * leak.outflow(p, 0.3, 297.0));
+        *findings.last().expect("5000 periods")
     }
 
     #[test]

@@ -281,7 +281,9 @@ mod tests {
         });
 
         drop(sampler);
-        for _ in 0..4 {
+        // The first read may still bring the sampler's last conversion; then 4 reads without a new
+        // one (more than the 3 allowed) make the readings stale.
+        for _ in 0..5 {
             inputs.read(&mut p).unwrap();
         }
         assert!(p[0].is_nan() && p[1].is_nan(), "no new conversion for 4 reads");
