@@ -4,18 +4,22 @@
 # - the amd64 package installs in a throwaway root (an overlay of this machine's own root, so that
 #   nothing here changes), creates the user softfinger in its groups, enables fingerd.service
 #   without starting it, passes `fingerd check-config /etc/softfinger/hand.toml`, and purges
-#   leaving none of its files.
+#   leaving none of its files;
+# - with --arm64-root, the same for the arm64 package in an arm64 Debian root (debootstrap's
+#   minbase of this machine's release, made once into target/arm64-root/ and kept, then used under
+#   a throwaway overlay), its programs run by qemu-aarch64 through binfmt_misc.
 # Run as root (the overlay mount and the chroot). Usage: deploy/test-deb.sh [--profile PROFILE]
-# [--no-build]: the binaries of that cargo profile (default release), built here unless --no-build
-# says they are (CI packages those `cargo test` built into target/debug: `--profile dev --no-build`).
-# Last line: `N passed, M failed`.
+# [--no-build] [--arm64-root]: the binaries of that cargo profile (default release), built here
+# unless --no-build says they are (CI packages those `cargo test` built into target/debug:
+# `--profile dev --no-build`). Last line: `N passed, M failed`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-profile=release no_build=
+profile=release no_build= arm64_root=
 while [ $# -gt 0 ]; do
   case $1 in
     --profile) profile=$2; shift 2 ;;
     --no-build) no_build=1; shift ;;
+    --arm64-root) arm64_root=1; shift ;;
     *) echo "test-deb.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -53,36 +57,63 @@ machine() { dpkg-deb --fsys-tarfile "$1" | tar -xO ./usr/bin/fingerd | od -An -t
 check "arm64: fingerd is an arm64 executable" test "$(machine "$arm64_deb")" = b700
 check "amd64: fingerd is an x86-64 executable" test "$(machine "$amd64_deb")" = 3e00
 
-# The throwaway root: this machine's root with a copy-on-write layer in memory, dropped at the end.
-root=$(mktemp -d /tmp/softfinger-root.XXXXXX)
-layer=$(mktemp -d /dev/shm/softfinger-layer.XXXXXX)
-mkdir -p "$layer/upper" "$layer/work"
+# A throwaway root: LOWER (this machine's root, or the arm64 one) with a copy-on-write layer in
+# memory, dropped at the end.
+throwaways=()
 cleanup() {
-  for m in dev/pts dev proc sys; do umount "$root/$m" 2>/dev/null || true; done
-  umount "$root" 2>/dev/null || true
-  rm -rf "$root" "$layer"
+  for t in "${throwaways[@]}"; do
+    for m in dev/pts dev proc sys ""; do umount "${t%:*}/$m" 2>/dev/null || true; done
+    rm -rf "${t%:*}" "${t#*:}"
+  done
 }
 trap cleanup EXIT
-mount -t overlay overlay -o "lowerdir=/,upperdir=$layer/upper,workdir=$layer/work" "$root"
-mount --bind /dev "$root/dev"; mount --bind /dev/pts "$root/dev/pts"
-mount -t proc proc "$root/proc"; mount -t sysfs sysfs "$root/sys"
+throwaway() { # throwaway LOWER: mounts the root at $root
+  root=$(mktemp -d /tmp/softfinger-root.XXXXXX)
+  local layer
+  layer=$(mktemp -d /dev/shm/softfinger-layer.XXXXXX)
+  throwaways+=("$root:$layer")
+  mkdir -p "$layer/upper" "$layer/work"
+  mount -t overlay overlay -o "lowerdir=$1,upperdir=$layer/upper,workdir=$layer/work" "$root"
+  mount --bind /dev "$root/dev"; mount --bind /dev/pts "$root/dev/pts"
+  mount -t proc proc "$root/proc"; mount -t sysfs sysfs "$root/sys"
+}
 in_root() { chroot "$root" "$@"; }
+
+installs() { # installs ARCH DEB: installs, checks and purges the package in $root
+  local arch=$1 deb=$2 path
+  cp "$deb" "$root/tmp/softfinger.deb"
+  check "$arch: installs" in_root dpkg -i /tmp/softfinger.deb
+  check "$arch: the user softfinger in gpio, spi and i2c" sh -c "chroot '$root' id -nG softfinger | tr ' ' '\n' | grep -cx 'gpio\|spi\|i2c' | grep -qx 3"
+  check "$arch: fingerd.service enabled" test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
+  check "$arch: the package never starts fingerd" sh -c "! dpkg-deb --ctrl-tarfile '$deb' | tar -xO ./postinst | grep -q 'deb-systemd-invoke.*start'"
+  check "$arch: fingerd check-config /etc/softfinger/hand.toml" in_root fingerd check-config /etc/softfinger/hand.toml
+  check "$arch: fingerctl runs" in_root fingerctl --version
+  check "$arch: purges" in_root dpkg --purge softfinger
+  for path in /usr/bin/fingerd /usr/bin/fingerctl /etc/softfinger/hand.toml /usr/lib/systemd/system/fingerd.service \
+    /usr/lib/udev/rules.d/99-softfinger.rules /etc/systemd/system/multi-user.target.wants/fingerd.service; do
+    check "$arch: $path gone after the purge" test ! -e "$root$path"
+  done
+  check "$arch: dpkg knows no softfinger after the purge" sh -c "! chroot '$root' dpkg -s softfinger"
+}
+
+throwaway /
 # The machine running this may have an earlier softfinger installed; the throwaway root must not.
 in_root sh -c 'dpkg --purge softfinger; rm -f /usr/bin/fingerd /usr/bin/fingerctl' >/dev/null 2>&1 || true
-cp "$amd64_deb" "$root/tmp/softfinger.deb"
+installs amd64 "$amd64_deb"
 
-check "amd64: installs" in_root dpkg -i /tmp/softfinger.deb
-check "amd64: the user softfinger in gpio, spi and i2c" sh -c "chroot '$root' id -nG softfinger | tr ' ' '\n' | grep -cx 'gpio\|spi\|i2c' | grep -qx 3"
-check "amd64: fingerd.service enabled" test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
-check "amd64: the package never starts fingerd" sh -c "! dpkg-deb --ctrl-tarfile '$amd64_deb' | tar -xO ./postinst | grep -q 'deb-systemd-invoke.*start'"
-check "amd64: fingerd check-config /etc/softfinger/hand.toml" in_root fingerd check-config /etc/softfinger/hand.toml
-check "amd64: fingerctl runs" in_root fingerctl --version
-check "amd64: purges" in_root dpkg --purge softfinger
-for path in /usr/bin/fingerd /usr/bin/fingerctl /etc/softfinger/hand.toml /usr/lib/systemd/system/fingerd.service \
-  /usr/lib/udev/rules.d/99-softfinger.rules /etc/systemd/system/multi-user.target.wants/fingerd.service; do
-  check "amd64: $path gone after the purge" test ! -e "$root$path"
-done
-check "amd64: dpkg knows no softfinger after the purge" sh -c "! chroot '$root' dpkg -s softfinger"
+if [ -n "$arm64_root" ]; then
+  source tests/arm64/emulator.sh
+  base=target/arm64-root/$(. /etc/os-release && echo "$VERSION_CODENAME")
+  if [ ! -x "$base/bin/sh" ]; then
+    command -v debootstrap >/dev/null || DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null
+    rm -rf "$base.part" && mkdir -p "$(dirname "$base")"
+    debootstrap --arch=arm64 --variant=minbase "$(basename "$base")" "$base.part" http://deb.debian.org/debian >&2
+    mv "$base.part" "$base"
+  fi
+  throwaway "$(realpath "$base")"
+  check "arm64: the root runs arm64 programs" test "$(in_root uname -m)" = aarch64
+  installs arm64 "$arm64_deb"
+fi
 
 echo "$passed passed, $failed failed"
 [ "$failed" = 0 ]

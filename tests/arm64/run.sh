@@ -8,21 +8,14 @@
 # - runs the simulator's scenarios (step, sine, leak; seeds 1–3) on arm64 and on x86-64 and compares
 #   their CSVs byte for byte: every figure of every period is bit-identical, or this fails.
 # Not run here: the simulator sweeps of softfinger-tests' robustness and commissioning tests (4.6
-# minutes under the emulator; the byte comparison covers the simulator), the Zenoh bridge (zenoh's
-# build for arm64), the Python client, the soak and the kernel-device tests.
+# minutes under the emulator; ignored on aarch64, and the byte comparison covers the simulator), the
+# Zenoh bridge (zenoh's build for arm64), the Python client and the soak. The kernel-device tests
+# on an arm64 kernel are tests/kernel/run.sh --arch arm64.
 # Run as root. Last line: `N passed, M failed`.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-target=aarch64-unknown-linux-gnu
-
-if ! command -v aarch64-linux-gnu-gcc >/dev/null || ! command -v qemu-aarch64-static >/dev/null; then
-  apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc-aarch64-linux-gnu libc6-dev-arm64-cross \
-    qemu-user-static binfmt-support >/dev/null
-fi
-rustup target list --installed | grep -qx "$target" || rustup target add "$target"
-[ -e /proc/sys/fs/binfmt_misc/register ] || mount -t binfmt_misc binfmt_misc /proc/sys/fs/binfmt_misc
-[ -e /proc/sys/fs/binfmt_misc/qemu-aarch64 ] || update-binfmts --enable qemu-aarch64
+source tests/arm64/emulator.sh
+target=$arm64_target
 export QEMU_LD_PREFIX=/usr/aarch64-linux-gnu
 
 passed=0 failed=0
@@ -34,11 +27,11 @@ step() { # step NAME COMMAND...
     echo "FAIL  $1 ($((SECONDS - start)) s)"; failed=$((failed + 1))
   fi
 }
-tests=(--workspace --all-targets --exclude softfinger-zenoh --exclude softfinger-tests)
+# The same packages as the x86-64 run: one feature resolution, so the later builds for arm64 (the
+# simulator below, the kernel tests of tests/kernel/run.sh --arch arm64) reuse these artifacts.
+tests=(--workspace --all-targets --exclude softfinger-zenoh)
 step "arm64 build of the tests" cargo test --target "$target" "${tests[@]}" --no-run
-step "arm64 build of the control targets" cargo test --target "$target" -p softfinger-tests --test targets --no-run
 step "arm64 tests under qemu-aarch64" cargo test --target "$target" "${tests[@]}"
-step "arm64 control targets under qemu-aarch64" cargo test --target "$target" -p softfinger-tests --test targets
 
 # The simulator on both architectures, the same binaries' profile (test: optimised).
 cargo build -q --profile test -p softfinger-daemon --bin fingerd

@@ -44,6 +44,10 @@ fn alone(plant: &Variation) -> bool {
 }
 
 #[test]
+#[cfg_attr(
+    target_arch = "aarch64",
+    ignore = "minutes of simulation under qemu-aarch64; tests/arm64/run.sh checks the simulator bit for bit against x86-64 instead (--include-ignored runs it)"
+)]
 fn commissioning_finds_what_pressure_tells() {
     let base = Config::parse(SIM_CONFIG, "config/sim.toml").unwrap();
     for plant in plants() {

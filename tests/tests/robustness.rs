@@ -21,6 +21,10 @@ fn sweep() -> Vec<PlantResult> {
 const HOLDING_ALONE: [&str; 4] = ["critical_ratio", "valve_delay_ms", "sensor_noise_kpa", "leak_ratio"];
 
 #[test]
+#[cfg_attr(
+    target_arch = "aarch64",
+    ignore = "minutes of simulation under qemu-aarch64; tests/arm64/run.sh checks the simulator bit for bit against x86-64 instead (--include-ignored runs it)"
+)]
 fn the_default_controller_holds_over_the_sweep() {
     let results = sweep();
     for r in &results {

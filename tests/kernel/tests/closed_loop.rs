@@ -14,8 +14,8 @@ use nix::unistd::Pid;
 use softfinger::config::Config;
 use softfinger::interface::ValveCommand;
 use softfinger::interface::{PressureInputs, ValveBank};
-use softfinger_client::{Hand, setpoint_kind};
-use softfinger_shared::mode;
+use softfinger_client::{ClientError, Hand, setpoint_kind};
+use softfinger_shared::{mode, refusal};
 
 use crate::adcs::{KERNEL_HAND, adc_volts};
 use crate::devices::{I2cStub, SimLine, SpiAdcSim, ads1115_register, helper_process, mcp_code, sim_lines};
@@ -143,6 +143,22 @@ fn steady_errors(angles: &Angles, targets: [f64; 3], window_s: f64) -> [f64; 3] 
     errors
 }
 
+/// Sends an angle setpoint. The emulated guest can stall for over a second (seen once in about ten
+/// runs of the arm64 guest, at the first setpoint after the daemon started), and the daemon then
+/// rightly refuses the setpoint as stale; it is stamped and sent again, at most twice, and the
+/// retry is printed. Any other refusal is returned.
+fn command_through_stalls(hand: &mut Hand, finger: &str, angle_deg: f64) -> Result<(), ClientError> {
+    for _ in 0..2 {
+        match hand.command(finger, setpoint_kind::ANGLE, angle_deg, 1, 0) {
+            Err(ClientError::Refused { code: refusal::STALE_TIMESTAMP, reason }) => {
+                println!("NOTE closed_loop: {finger} to {angle_deg}° refused as stale ({reason}); sent again");
+            }
+            verdict => return verdict,
+        }
+    }
+    hand.command(finger, setpoint_kind::ANGLE, angle_deg, 1, 0)
+}
+
 #[test]
 fn closed_loop_setpoints_reach_their_angles_through_the_kernel() {
     softfinger::hw::gpio_valves::release_held_lines();
@@ -168,7 +184,8 @@ fn closed_loop_setpoints_reach_their_angles_through_the_kernel() {
     for (round, targets) in [[30.0, 50.0, 20.0], [60.0, 15.0, 45.0]].into_iter().enumerate() {
         let sent = Instant::now();
         for (finger, angle) in ["thumb", "index", "middle"].into_iter().zip(targets) {
-            hand.command(finger, setpoint_kind::ANGLE, angle, 1, 0).expect("accepted");
+            command_through_stalls(&mut hand, finger, angle)
+                .unwrap_or_else(|e| panic!("{finger} to {angle}°: {e:?}; fingerd's log:\n{}", log()));
         }
         // Two seconds to settle (the simulated hand settles in 0.15 s), then the plant's true angles
         // over the last second, and the daemon's view of it.
