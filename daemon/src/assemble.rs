@@ -219,6 +219,13 @@ impl FingerConfig {
         let leak_limits = LeakLimits { warn: d.leak_warn, fault: d.leak_fault };
         let diagnosis = Diagnosis::new(valves, b_hat, period_s, leak_limits);
         let limit_pa = kpa_to_pa(self.limits.max_pressure_kpa);
-        FingerController::new(self.angle_map(), shaper, pressure_law, realiser, limit_pa, (diagnosis, prior))
+        FingerController::new(
+            self.angle_map(),
+            shaper,
+            pressure_law,
+            realiser,
+            (limit_pa, period_s),
+            (diagnosis, prior),
+        )
     }
 }

@@ -113,6 +113,15 @@ impl AsmcEso {
         }
     }
 
+    /// The next step comes late (the loop woke up late): the valve learning forgets its
+    /// measurements, whose next change covers periods of commands it would count as one, and keeps
+    /// what it learned.
+    pub fn late_wake_up(&mut self) {
+        if let Some(learning) = self.learning.as_mut() {
+            learning.restart();
+        }
+    }
+
     pub fn state(&self) -> AsmcEsoState {
         AsmcEsoState { z1: self.eso.z1, z2: self.eso.z2, e_hat: self.e_hat, sliding: self.sliding }
     }

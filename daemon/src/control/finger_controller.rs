@@ -12,6 +12,9 @@ use crate::control::valve_realiser::ValveRealiser;
 use crate::interface::ValveCommand;
 use crate::model::angle_map::AngleMap;
 
+/// A period that comes more than this many periods after the last is a late wake-up of the loop.
+const LATE_WAKE_UP_PERIODS: f64 = 1.5;
+
 /// The pressure law of a finger.
 #[derive(Clone, Debug)]
 pub enum PressureLaw {
@@ -51,6 +54,7 @@ pub struct FingerController {
     law: PressureLaw,
     realiser: ValveRealiser,
     pressure_limit_pa: f64,
+    period_s: f64,
     diagnosis: Diagnosis,
     /// What the model says of the valves, for the diagnosis of a law that does not learn them.
     valves_prior: LearnedValves,
@@ -65,10 +69,22 @@ impl FingerController {
         shaper: ReferenceShaper,
         law: PressureLaw,
         realiser: ValveRealiser,
-        pressure_limit_pa: f64,
+        (pressure_limit_pa, period_s): (f64, f64),
         (diagnosis, valves_prior): (Diagnosis, LearnedValves),
     ) -> Self {
-        Self { map, shaper, law, realiser, pressure_limit_pa, diagnosis, valves_prior, replan: false }
+        Self { map, shaper, law, realiser, pressure_limit_pa, period_s, diagnosis, valves_prior, replan: false }
+    }
+
+    /// The time since the last period, s, as the loop measured it. After a late wake-up the
+    /// pressure's change covers periods of commands counted as one: the valve learning forgets its
+    /// measurements (keeping what it learned), lest it learn the valves' flow as many times theirs
+    /// (and the diagnosis, which judges with what was learned, find faults that are not there).
+    pub fn elapsed(&mut self, elapsed_s: f64) {
+        if elapsed_s > LATE_WAKE_UP_PERIODS * self.period_s
+            && let PressureLaw::AsmcEso(law) = &mut self.law
+        {
+            law.late_wake_up();
+        }
     }
 
     /// Forgets the diagnosis's evidence (its faults were cleared: it tests again).

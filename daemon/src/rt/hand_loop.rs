@@ -201,6 +201,7 @@ impl<B: Backend> HandLoop<B> {
                 Ok(()) => self.backend.faults(i),
                 Err(_) => Faults::SENSOR_READ_ERROR,
             };
+            slot.controller.elapsed(elapsed_s);
             let (command, report) = slot.cycle(now_ns, self.measured[i], sensor_faults);
             self.valves[i] = command;
             if let Some(sample) = sample.as_mut() {
@@ -600,5 +601,58 @@ mod tests {
         }
         assert_eq!(hand.dropped(), 3000 - 4);
         assert!((hand.backend.hand.finger(0).angle().to_degrees() - 20.0).abs() < 0.3);
+    }
+
+    /// Runs `cycles` cycles from `now_ns`, the loop waking `late(cycle)` periods late before some
+    /// of them (an overrun: the valves keep their last command meanwhile, the plant runs on);
+    /// moves `now_ns` on and returns every fault any telemetry sample showed.
+    fn run_late(
+        hand: &mut HandLoop<Rig>,
+        ports: &LoopPorts,
+        now_ns: &mut u64,
+        cycles: u64,
+        late: impl Fn(u64) -> u64,
+    ) -> u32 {
+        let mut seen = 0;
+        for k in 0..cycles {
+            let elapsed_ns = (1 + late(k)) * PERIOD_NS;
+            *now_ns += elapsed_ns;
+            hand.cycle(*now_ns, elapsed_ns as f64 * 1e-9, LoopTiming::default());
+            while let Some(sample) = ports.telemetry.pop() {
+                seen |= sample.finger[0].faults;
+            }
+        }
+        seen
+    }
+
+    #[test]
+    fn late_wake_ups_are_no_fault_of_the_finger() {
+        // Steps, a lease that lapses (the finger vents), and steps again, as a loop starved by
+        // other real-time work runs them: one cycle in eight wakes 1 to 300 periods (0.2–60 ms)
+        // late. Before late wake-ups were told to the controller, the valve learning took such a
+        // cycle's change for one period's, learned K1 at four times its flow, and the diagnosis
+        // then found "K2 stuck open, leak above leak_fault" on this healthy finger.
+        let (mut hand, mut ports) = rig(1, 4096);
+        let late = |k: u64| {
+            let h = k.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
+            if h % 53 < 7 { 1 + h % 300 } else { 0 }
+        };
+        let mut now_ns = 0;
+        let mut seen = 0;
+        for (deg, lease_s) in [(30.0, 0.0), (10.0, 0.0), (50.0, 0.3), (10.0, 0.0), (40.0, 0.0)] {
+            let lease_until_ns = if lease_s > 0.0 { now_ns + (lease_s * 1e9) as u64 } else { 0 };
+            ports.commands[0].write(angle_command(deg, lease_until_ns));
+            seen |= run_late(&mut hand, &ports, &mut now_ns, 4000, late);
+        }
+        let diagnosed = fault::K1_NO_FLOW
+            | fault::SUPPLY_LOST
+            | fault::K2_NO_FLOW
+            | fault::K1_STUCK_OPEN
+            | fault::K2_STUCK_OPEN
+            | fault::LEAK_WARNING
+            | fault::LEAK;
+        let found = Faults::from_bits_retain(seen & diagnosed);
+        assert!(found.is_empty(), "found {found:?} on a healthy finger");
+        // (It does not track well so: 46.8° for 40° at the end; only the diagnosis is asserted.)
     }
 }
