@@ -187,6 +187,17 @@ fn closed_loop_setpoints_reach_their_angles_through_the_kernel() {
     let mut hand = connect(instance).unwrap_or_else(|e| panic!("{e}; fingerd's log:\n{}", log()));
     let telemetry = hand.telemetry().unwrap();
 
+    // The daemon's first seconds in the guest, while it locks and maps its memory, are its
+    // slowest: the arm64 guest has stalled for over a second then, and a round measured from there
+    // missed by up to 4.8°. The rounds start once a first setpoint has been taken and held for a
+    // second.
+    for finger in ["thumb", "index", "middle"] {
+        command_through_stalls(&mut hand, finger, 10.0)
+            .unwrap_or_else(|e| panic!("{finger} to 10°: {e:?}; fingerd's log:\n{}", log()));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    while telemetry.receive().unwrap().is_some() {}
+
     for (round, targets) in [[30.0, 50.0, 20.0], [60.0, 15.0, 45.0]].into_iter().enumerate() {
         let sent = Instant::now();
         for (finger, angle) in ["thumb", "index", "middle"].into_iter().zip(targets) {
