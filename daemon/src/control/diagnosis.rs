@@ -28,7 +28,9 @@
 //!
 //! A verdict stands until the evidence has stopped showing it for `EVIDENCE_MEMORY_S` (evidence
 //! at a threshold does not make it blink); the hand loop may latch it. Plain numbers, no
-//! allocation, no clock: time is counted in control periods.
+//! allocation, no clock: time is counted in control periods. A step that comes late (the loop
+//! woke up late: its pressure change covers periods whose commands the history counts as one), and
+//! those until the commands then in flight have surely arrived, are no evidence.
 
 use softfinger_shared::Faults;
 
@@ -201,6 +203,9 @@ pub struct Diagnosis {
     shown: Faults,
     unshown_periods: u32,
     hold_periods: u32,
+    /// Whether the next step comes late, and the steps still to come that are no evidence.
+    late: bool,
+    blind_periods: u32,
 }
 
 impl Diagnosis {
@@ -232,6 +237,8 @@ impl Diagnosis {
             shown: Faults::empty(),
             unshown_periods: 0,
             hold_periods: (EVIDENCE_MEMORY_S / period_s).ceil() as u32,
+            late: false,
+            blind_periods: 0,
         }
     }
 
@@ -248,6 +255,12 @@ impl Diagnosis {
         (self.leak, self.fast) = (Balance::default(), Balance::default());
     }
 
+    /// The next step comes late (the loop woke up late): it is no evidence, nor are those until
+    /// the commands then in flight have surely arrived.
+    pub fn late_wake_up(&mut self) {
+        self.late = true;
+    }
+
     /// One period: the measured gauge pressure (Pa), the command issued this period, and what is
     /// known of the valves (delay, opening lag, gains, noise).
     pub fn step(&mut self, measured_pa: f64, issued: ValveCommand, known: &LearnedValves) -> Findings {
@@ -256,6 +269,14 @@ impl Diagnosis {
         // The command that reached the chamber over the last period (as the observer sees it).
         let delivered = self.history.delivered(delay, lag);
         self.history.push(issued);
+        if std::mem::take(&mut self.late) {
+            // The valves kept their commands for periods the history counts as one, and what was in
+            // flight arrived sooner than it counts: the filter starts again from this reading.
+            self.blind_periods = 1 + delay as u32 + self.tail_periods;
+            self.last_pa = self.last_pa.map(|_| measured_pa);
+        }
+        let blind = self.blind_periods > 0;
+        self.blind_periods = self.blind_periods.saturating_sub(1);
         let previous = self.last_pa;
         let step_pa = match previous {
             Some(previous) if measured_pa.is_finite() && previous.is_finite() => {
@@ -306,6 +327,7 @@ impl Diagnosis {
             leak_bound: keep * r.leak_bound,
         };
         match delivered {
+            _ if blind => {}
             ValveCommand::Fill if flowing && vent_settled => {
                 let o = &mut self.fill;
                 o.expected += delivered_pa;
@@ -331,7 +353,7 @@ impl Diagnosis {
         self.since_fill_issued = count(self.since_fill_issued, ValveCommand::Fill);
         self.since_vent_issued = count(self.since_vent_issued, ValveCommand::Vent);
 
-        if p > LEAK_MIN_PRESSURE_PA {
+        if p > LEAK_MIN_PRESSURE_PA && !blind {
             // An orifice of K1's size drains as the model says times K1's learned gain (chamber
             // volume and temperature act on both alike): the leak is a fraction of the true K1.
             let (true_delivered_pa, true_drain_pa) = (known.gain[0] * delivered_pa, known.gain[0] * unit_drain_pa);

@@ -77,13 +77,14 @@ impl FingerController {
 
     /// The time since the last period, s, as the loop measured it. After a late wake-up the
     /// pressure's change covers periods of commands counted as one: the valve learning forgets its
-    /// measurements (keeping what it learned), lest it learn the valves' flow as many times theirs
-    /// (and the diagnosis, which judges with what was learned, find faults that are not there).
+    /// measurements (keeping what it learned), lest it learn the valves' flow as many times theirs,
+    /// and the diagnosis takes no evidence from it.
     pub fn elapsed(&mut self, elapsed_s: f64) {
-        if elapsed_s > LATE_WAKE_UP_PERIODS * self.period_s
-            && let PressureLaw::AsmcEso(law) = &mut self.law
-        {
-            law.late_wake_up();
+        if elapsed_s > LATE_WAKE_UP_PERIODS * self.period_s {
+            self.diagnosis.late_wake_up();
+            if let PressureLaw::AsmcEso(law) = &mut self.law {
+                law.late_wake_up();
+            }
         }
     }
 
