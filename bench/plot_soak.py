@@ -1,4 +1,4 @@
-"""The soak's plot: the daemon's RSS, fds, threads and iceoryx2 files, and its overruns, dropped
+"""The soak's plot: the daemon's RSS (and its heap and shared memory), fds, threads and iceoryx2 files, and its overruns, dropped
 telemetry and refusals, against time. Usage: python bench/plot_soak.py SOAK_CSV EXITS_CSV OUT_PNG"""
 
 from __future__ import annotations
@@ -18,8 +18,12 @@ def main() -> None:
     t_min = [float(r["t_s"]) / 60 for r in rows]
     column = lambda name: [float(r[name]) for r in rows]  # noqa: E731
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
-    axes[0][0].plot(t_min, [v / 1024 for v in column("rss_kb")], marker=".")
-    axes[0][0].set_ylabel("fingerd RSS, MB")
+    axes[0][0].plot(t_min, [v / 1024 for v in column("rss_kb")], marker=".", label="RSS")
+    if "rss_anon_kb" in rows[0]:
+        axes[0][0].plot(t_min, [v / 1024 for v in column("rss_anon_kb")], marker=".", label="of it heap")
+        axes[0][0].plot(t_min, [v / 1024 for v in column("rss_shmem_kb")], marker=".", label="of it shared memory")
+    axes[0][0].legend()
+    axes[0][0].set_ylabel("fingerd memory, MB")
     axes[0][1].plot(t_min, column("fds"), marker=".", label="open fds")
     axes[0][1].plot(t_min, column("threads"), marker=".", label="threads")
     axes[0][1].legend()

@@ -4,18 +4,21 @@
 #     them SIGKILLed after 0.1–1 s; those aimed at thumb are refused (it is streamed at priority 5);
 #   - a streaming client on thumb (`fingerctl sine`, priority 5) that never stops;
 #   - a telemetry subscriber that keeps up and one that never reads (client/examples/soak_subscribers.rs).
-# Every SOAK_SAMPLE_S (30) it samples the daemon's RSS, fds, threads, the instance's iceoryx2 files,
+# Every SOAK_SAMPLE_S (30; a twelfth of a run under 6 min) it samples the daemon's RSS (and its heap and
+# shared-memory parts), fds, threads, the instance's iceoryx2 files,
 # and from the status its overruns, dropped telemetry and refusals, into bench/out/soak.csv, then
 # plots bench/out/soak.png and checks the targets, comparing the last sample (11 s after the churn's last
 # clients are gone) with the first (before the churn): fds and threads within 2 of it, iceoryx2 files
-# within 5, RSS within 5 % of the first sample under churn; 0 telemetry lost by
+# within 5, RSS within 5 % of the highest sample in the churn's first half (the heap's high-water
+# mark; glibc trims the heap and takes it back as clients come and go); 0 telemetry lost by
 # the subscriber that keeps up, 0 unexpected exit codes (0; 3 for a refusal; 137 for a kill), the
 # daemon never restarted (one process, one epoch) and stopping cleanly. Exits 1 if a target fails.
 # Usage: bench/soak.sh [DURATION_S]   (SOAK_PROFILE=test uses the test profile's optimised build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration=${1:-3600}
-every=${SOAK_SAMPLE_S:-30}
+# A run under 6 minutes samples 12 times, so that the first half of its churn holds several samples.
+every=${SOAK_SAMPLE_S:-$((duration >= 360 ? 30 : duration >= 12 ? duration / 12 : 1))}
 profile=${SOAK_PROFILE:-release}
 out=bench/out
 mkdir -p "$out"
@@ -78,17 +81,19 @@ sample() {
     tries=$((tries + 1))
     [ $tries -lt 3 ] || { echo "soak: fingerd answered no status three times in a row" >&2; return 1; }
   done
-  printf '%s,%s,%s,%s,%s,%s\n' "$t" \
+  printf '%s,%s,%s,%s,%s,%s,%s\n' "$t" \
     "$(awk '/^VmRSS/ { print $2 }' /proc/$daemon/status)" \
     "$(ls /proc/$daemon/fd | wc -l)" \
     "$(awk '/^Threads/ { print $2 }' /proc/$daemon/status)" \
     "$(find /dev/shm /tmp/iceoryx2 -name "sf_${instance}_*" 2>/dev/null | wc -l)" \
     "$(echo "$status" | python3 -c 'import json, sys; s = json.load(sys.stdin)
 print(s["overruns"], s["telemetry_dropped"], sum(f["setpoints_refused"] for f in s["fingers"]), s["epoch"], sep=",")')" \
+    "$(awk '/^RssAnon|^RssFile|^RssShmem/ { printf "%s%s", sep, $2; sep = "," }' /proc/$daemon/status)" \
     >> "$out/soak.csv"
 }
 
-echo "t_s,rss_kb,fds,threads,iceoryx2_files,overruns,telemetry_dropped,setpoints_refused,epoch" > "$out/soak.csv"
+echo "t_s,rss_kb,fds,threads,iceoryx2_files,overruns,telemetry_dropped,setpoints_refused,epoch,rss_anon_kb,rss_file_kb,rss_shmem_kb" \
+  > "$out/soak.csv"
 start=$SECONDS
 sample 0
 next=$every
@@ -119,15 +124,20 @@ exits = list(csv.DictReader(open(sys.argv[2])))
 kept_up = open(sys.argv[3]).read().split()
 lost = int(kept_up[kept_up.index("lost") + 1]) if "lost" in kept_up else None
 # rows[0]: before the churn; rows[1:-1]: during it; rows[-1]: once its last clients are gone.
-first, warm, last = rows[0], rows[1] if len(rows) > 2 else rows[0], rows[-1]
+first, last = rows[0], rows[-1]
+churn = rows[1:-1]
+first_half = [r for r in churn if float(r["t_s"]) <= float(churn[-1]["t_s"]) / 2] if churn else []
+warm_rss = max(int(r["rss_kb"]) for r in first_half or churn or [first])
 peak_rss = max(int(r["rss_kb"]) for r in rows)
 expected = {"0", "3", "137"}
 unexpected = [e for e in exits if e["code"] not in expected]
 killed = sum(e["killed"] == "1" for e in exits)
 checks = [
-    ("RSS flat (at the end within 5 % of the first sample under churn)",
-     int(last["rss_kb"]) <= 1.05 * int(warm["rss_kb"]),
-     f'{first["rss_kb"]} kB before, {warm["rss_kb"]} under churn, peak {peak_rss}, {last["rss_kb"]} at the end'),
+    ("RSS flat (at the end within 5 % of the highest sample in the churn's first half)",
+     int(last["rss_kb"]) <= 1.05 * warm_rss,
+     f'{first["rss_kb"]} kB before, {warm_rss} in the first half, peak {peak_rss}, {last["rss_kb"]} at the end '
+     f'(of it heap {first["rss_anon_kb"]} → {last["rss_anon_kb"]}, shared memory '
+     f'{first["rss_shmem_kb"]} → {last["rss_shmem_kb"]})'),
     ("fds back to the start's (within 2)", int(last["fds"]) <= int(first["fds"]) + 2, f'{first["fds"]} → {last["fds"]}'),
     ("threads back to the start's (within 2)", abs(int(last["threads"]) - int(first["threads"])) <= 2,
      f'{first["threads"]} → {last["threads"]}'),
