@@ -4,8 +4,10 @@
 # - the amd64 package installs in a throwaway root (an overlay of this machine's own root, so that
 #   nothing here changes), creates the user softfinger in its groups, enables fingerd.service
 #   without starting it, passes `fingerd check-config /etc/softfinger/hand.toml`, and purges
-#   leaving none of its files;
-# - with --arm64-root, the same for the arm64 package in an arm64 Debian root (debootstrap's
+#   leaving none of its files; then it installs it again, edits hand.toml, upgrades it with apt to
+#   the same binaries as revision 2 and rolls it back with apt, checking each time the version, the
+#   edit kept, the unit still enabled and check-config, and purges it;
+# - with --arm64-root, the same install, checks and purge for the arm64 package in an arm64 Debian root (debootstrap's
 #   minbase of this machine's release, made once into target/arm64-root/ and kept, then used under
 #   a throwaway overlay), its programs run by qemu-aarch64 through binfmt_misc.
 # Run as root (the overlay mount and the chroot). Usage: deploy/test-deb.sh [--profile PROFILE]
@@ -25,8 +27,14 @@ while [ $# -gt 0 ]; do
 done
 arm64=aarch64-unknown-linux-gnu
 passed=0 failed=0
-check() { # check NAME COMMAND...: one line per check
-  if "${@:2}" >/dev/null 2>&1; then echo "PASS  $1"; passed=$((passed + 1)); else echo "FAIL  $1"; failed=$((failed + 1)); fi
+check() { # check NAME COMMAND...: one line per check; a failure also shows the end of what it printed
+  local output
+  if output=$("${@:2}" 2>&1); then
+    echo "PASS  $1"; passed=$((passed + 1))
+  else
+    echo "FAIL  $1"; failed=$((failed + 1))
+    [ -z "$output" ] || tail -n 5 <<<"$output" | sed 's/^/      /'
+  fi
 }
 
 command -v cargo-deb >/dev/null || cargo install cargo-deb --locked --version 3.8.0
@@ -34,6 +42,10 @@ build() { # build [TARGET...]: the package's binaries, then the package; prints 
   [ -n "$no_build" ] || cargo build -q --profile "$profile" -p softfinger-daemon -p softfinger-client --bins "$@" >&2
   cargo deb -q --no-build --strip --profile "$profile" -p softfinger-daemon "$@" | tail -1
 }
+# The amd64 binaries as a later revision too, to upgrade to and roll back from. It is made first and
+# moved out of target/debian: cargo-deb removes a package's other versions when it writes one.
+next=$(cargo deb -q --no-build --strip --profile "$profile" -p softfinger-daemon --deb-revision 2 | tail -1)
+mkdir -p target/debian-next && amd64_next=target/debian-next/$(basename "$next") && mv "$next" "$amd64_next"
 amd64_deb=$(build)
 arm64_deb=$(build --target "$arm64")
 echo "built $amd64_deb ($(du -h "$amd64_deb" | cut -f1)) and $arm64_deb ($(du -h "$arm64_deb" | cut -f1))"
@@ -88,6 +100,11 @@ installs() { # installs ARCH DEB: installs, checks and purges the package in $ro
   check "$arch: the package never starts fingerd" sh -c "! dpkg-deb --ctrl-tarfile '$deb' | tar -xO ./postinst | grep -q 'deb-systemd-invoke.*start'"
   check "$arch: fingerd check-config /etc/softfinger/hand.toml" in_root fingerd check-config /etc/softfinger/hand.toml
   check "$arch: fingerctl runs" in_root fingerctl --version
+  purges "$arch"
+}
+
+purges() { # purges ARCH: purges the package from $root and checks that nothing of it is left
+  local arch=$1 path
   check "$arch: purges" in_root dpkg --purge softfinger
   for path in /usr/bin/fingerd /usr/bin/fingerctl /etc/softfinger/hand.toml /usr/lib/systemd/system/fingerd.service \
     /usr/lib/udev/rules.d/99-softfinger.rules /etc/systemd/system/multi-user.target.wants/fingerd.service; do
@@ -96,10 +113,34 @@ installs() { # installs ARCH DEB: installs, checks and purges the package in $ro
   check "$arch: dpkg knows no softfinger after the purge" sh -c "! chroot '$root' dpkg -s softfinger"
 }
 
+# upgrades ARCH OLD NEW: README "Release"'s upgrade and roll back with apt, in $root. A local edit of
+# hand.toml survives both, the unit stays enabled, and the configuration passes check-config.
+upgrades() {
+  local arch=$1 old=$2 new=$3 edit="# a local edit, kept by upgrades and roll backs"
+  cp "$old" "$root/tmp/softfinger-old.deb"
+  cp "$new" "$root/tmp/softfinger-new.deb"
+  kept() { # kept VERSION: what must hold after an upgrade or a roll back to VERSION
+    check "$arch: $1 installed" test "$(in_root dpkg-query -W -f '${Version}' softfinger)" = "$1"
+    check "$arch: the local edit of hand.toml kept at $1" grep -qx "$edit" "$root/etc/softfinger/hand.toml"
+    check "$arch: fingerd.service still enabled at $1" test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
+    check "$arch: fingerd check-config of the edited hand.toml at $1" in_root fingerd check-config /etc/softfinger/hand.toml
+  }
+  check "$arch: installs $(dpkg-deb --field "$old" Version) to upgrade from" in_root dpkg -i /tmp/softfinger-old.deb
+  echo "$edit" >> "$root/etc/softfinger/hand.toml"
+  check "$arch: apt install upgrades" in_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q \
+    /tmp/softfinger-new.deb </dev/null
+  kept "$(dpkg-deb --field "$new" Version)"
+  check "$arch: apt install --allow-downgrades rolls back" in_root env DEBIAN_FRONTEND=noninteractive \
+    apt-get install -y -q --allow-downgrades /tmp/softfinger-old.deb </dev/null
+  kept "$(dpkg-deb --field "$old" Version)"
+  purges "$arch"
+}
+
 throwaway /
 # The machine running this may have an earlier softfinger installed; the throwaway root must not.
 in_root sh -c 'dpkg --purge softfinger; rm -f /usr/bin/fingerd /usr/bin/fingerctl' >/dev/null 2>&1 || true
 installs amd64 "$amd64_deb"
+upgrades amd64 "$amd64_deb" "$amd64_next"
 
 if [ -n "$arm64_root" ]; then
   source tests/arm64/emulator.sh
