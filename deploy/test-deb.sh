@@ -7,9 +7,9 @@
 #   leaving none of its files; then it installs it again, edits hand.toml, upgrades it with apt to
 #   the same binaries as revision 2 and rolls it back with apt, checking each time the version, the
 #   edit kept, the unit still enabled and check-config, and purges it;
-# - with --arm64-root, the same install, checks and purge for the arm64 package in an arm64 Debian root (debootstrap's
-#   minbase of this machine's release, made once into target/arm64-root/ and kept, then used under
-#   a throwaway overlay), its programs run by qemu-aarch64 through binfmt_misc.
+# - with --arm64-root, the same install, checks and purge for the arm64 package in an arm64 Debian
+#   root (debootstrap's minbase of this machine's release, made once into target/arm64-root/ and
+#   kept, then used under a throwaway overlay), its programs run by qemu-aarch64 through binfmt_misc.
 # Run as root (the overlay mount and the chroot). Usage: deploy/test-deb.sh [--profile PROFILE]
 # [--no-build] [--arm64-root]: the binaries of that cargo profile (default release), built here
 # unless --no-build says they are (CI packages those `cargo test` built into target/debug:
@@ -38,16 +38,20 @@ check() { # check NAME COMMAND...: one line per check; a failure also shows the 
 }
 
 command -v cargo-deb >/dev/null || cargo install cargo-deb --locked --version 3.8.0
-build() { # build [TARGET...]: the package's binaries, then the package; prints its path
+compile() { # compile [--target TARGET]: the package's binaries, unless --no-build
   [ -n "$no_build" ] || cargo build -q --profile "$profile" -p softfinger-daemon -p softfinger-client --bins "$@" >&2
+}
+pack() { # pack [CARGO-DEB OPTION...]: the package of the binaries built; prints its path
   cargo deb -q --no-build --strip --profile "$profile" -p softfinger-daemon "$@" | tail -1
 }
+compile
 # The amd64 binaries as a later revision too, to upgrade to and roll back from. It is made first and
 # moved out of target/debian: cargo-deb removes a package's other versions when it writes one.
-next=$(cargo deb -q --no-build --strip --profile "$profile" -p softfinger-daemon --deb-revision 2 | tail -1)
+next=$(pack --deb-revision 2)
 mkdir -p target/debian-next && amd64_next=target/debian-next/$(basename "$next") && mv "$next" "$amd64_next"
-amd64_deb=$(build)
-arm64_deb=$(build --target "$arm64")
+amd64_deb=$(pack)
+compile --target "$arm64"
+arm64_deb=$(pack --target "$arm64")
 echo "built $amd64_deb ($(du -h "$amd64_deb" | cut -f1)) and $arm64_deb ($(du -h "$arm64_deb" | cut -f1))"
 
 for deb in "$amd64_deb" "$arm64_deb"; do
@@ -92,7 +96,7 @@ throwaway() { # throwaway LOWER: mounts the root at $root
 in_root() { chroot "$root" "$@"; }
 
 installs() { # installs ARCH DEB: installs, checks and purges the package in $root
-  local arch=$1 deb=$2 path
+  local arch=$1 deb=$2
   cp "$deb" "$root/tmp/softfinger.deb"
   check "$arch: installs" in_root dpkg -i /tmp/softfinger.deb
   check "$arch: the user softfinger in gpio, spi and i2c" sh -c "chroot '$root' id -nG softfinger | tr ' ' '\n' | grep -cx 'gpio\|spi\|i2c' | grep -qx 3"
@@ -113,27 +117,32 @@ purges() { # purges ARCH: purges the package from $root and checks that nothing 
   check "$arch: dpkg knows no softfinger after the purge" sh -c "! chroot '$root' dpkg -s softfinger"
 }
 
+local_edit="# a local edit, kept by upgrades and roll backs"
 # upgrades ARCH OLD NEW: README "Release"'s upgrade and roll back with apt, in $root. A local edit of
 # hand.toml survives both, the unit stays enabled, and the configuration passes check-config.
 upgrades() {
-  local arch=$1 old=$2 new=$3 edit="# a local edit, kept by upgrades and roll backs"
+  local arch=$1 old=$2 new=$3
   cp "$old" "$root/tmp/softfinger-old.deb"
   cp "$new" "$root/tmp/softfinger-new.deb"
-  kept() { # kept VERSION: what must hold after an upgrade or a roll back to VERSION
-    check "$arch: $1 installed" test "$(in_root dpkg-query -W -f '${Version}' softfinger)" = "$1"
-    check "$arch: the local edit of hand.toml kept at $1" grep -qx "$edit" "$root/etc/softfinger/hand.toml"
-    check "$arch: fingerd.service still enabled at $1" test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
-    check "$arch: fingerd check-config of the edited hand.toml at $1" in_root fingerd check-config /etc/softfinger/hand.toml
-  }
   check "$arch: installs $(dpkg-deb --field "$old" Version) to upgrade from" in_root dpkg -i /tmp/softfinger-old.deb
-  echo "$edit" >> "$root/etc/softfinger/hand.toml"
+  echo "$local_edit" >> "$root/etc/softfinger/hand.toml"
   check "$arch: apt install upgrades" in_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q \
     /tmp/softfinger-new.deb </dev/null
-  kept "$(dpkg-deb --field "$new" Version)"
+  kept "$arch" "$(dpkg-deb --field "$new" Version)"
   check "$arch: apt install --allow-downgrades rolls back" in_root env DEBIAN_FRONTEND=noninteractive \
     apt-get install -y -q --allow-downgrades /tmp/softfinger-old.deb </dev/null
-  kept "$(dpkg-deb --field "$old" Version)"
+  kept "$arch" "$(dpkg-deb --field "$old" Version)"
   purges "$arch"
+}
+
+kept() { # kept ARCH VERSION: what must hold in $root after an upgrade or a roll back to VERSION
+  local arch=$1 version=$2
+  check "$arch: $version installed" test "$(in_root dpkg-query -W -f '${Version}' softfinger)" = "$version"
+  check "$arch: the local edit of hand.toml kept at $version" grep -qx "$local_edit" "$root/etc/softfinger/hand.toml"
+  check "$arch: fingerd.service still enabled at $version" \
+    test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
+  check "$arch: fingerd check-config of the edited hand.toml at $version" \
+    in_root fingerd check-config /etc/softfinger/hand.toml
 }
 
 throwaway /
