@@ -15,7 +15,7 @@ use softfinger::config::Config;
 use softfinger::interface::ValveCommand;
 use softfinger::interface::{PressureInputs, ValveBank};
 use softfinger_client::{ClientError, Hand, setpoint_kind};
-use softfinger_shared::{mode, refusal};
+use softfinger_shared::{Telemetry, mode, refusal};
 
 use crate::adcs::{KERNEL_HAND, adc_volts};
 use crate::devices::{I2cStub, SimLine, SpiAdcSim, ads1115_register, helper_process, mcp_code, sim_lines};
@@ -31,6 +31,14 @@ const GUEST_STEADY_TOLERANCE_DEG: f64 = 0.5;
 /// kernel"): it is held to twice the bound.
 #[cfg(target_arch = "aarch64")]
 const GUEST_STEADY_TOLERANCE_DEG: f64 = 1.0;
+
+/// A round in which the daemon's loop missed more than this share of its periods was run by a
+/// starved guest: the host's other work took the vCPUs (two busy loops on this machine's two cores
+/// made the loop miss 905 of a round's 3000 periods and the fingers 0.8–1.6° off, against 4–10
+/// missed idle). A starved loop holds a valve's command over the periods it misses; the daemon
+/// counts them, and README "The controller's known limits" says what they cost. Such a round that
+/// misses is run again from 10°, twice at most, with a NOTE.
+const STARVED_OVERRUN_SHARE: f64 = 0.05;
 
 /// (K1, K2) as driven: the two lines are two sysfs reads, and the daemon may switch both with one
 /// ioctl in between (or, preempted by its real-time loop, twice). A pair equal to `previous` is taken
@@ -51,7 +59,8 @@ fn valve_pair(k1: &SimLine, k2: &SimLine, previous: (u8, u8)) -> (u8, u8) {
 }
 
 /// Not a test of its own (hence ignored): the plant process of the closed-loop test. Prints the
-/// fingers' true angles (deg) every 20 ms as `angles t_s a0 a1 a2`, until killed.
+/// fingers' true angles (deg) every 20 ms as `angles t_s a0 a1 a2 step_ms`, with its longest
+/// integration step since the last line, until killed.
 #[test]
 #[ignore = "helper process of closed_loop_setpoints_reach_their_angles_through_the_kernel"]
 fn closed_loop_plant_process() {
@@ -70,6 +79,7 @@ fn closed_loop_plant_process() {
     let mut printed = started;
     let mut out = std::io::stdout().lock();
     let mut pairs = [(0u8, 1u8); 3];
+    let mut longest_step = Duration::ZERO;
     loop {
         let mut commands = [ValveCommand::Vent; 3];
         for (f, command) in commands.iter_mut().enumerate() {
@@ -84,6 +94,7 @@ fn closed_loop_plant_process() {
         hand.write(&commands).unwrap();
         let now = Instant::now();
         hand.advance((now - last).as_secs_f64());
+        longest_step = longest_step.max(now - last);
         last = now;
         hand.read(&mut sensed).unwrap();
         mcp.set_codes(&[mcp_code(adc_volts(sensed[0])), mcp_code(adc_volts(sensed[1]))]);
@@ -91,15 +102,25 @@ fn closed_loop_plant_process() {
         if now - printed >= Duration::from_millis(20) {
             printed = now;
             let a: Vec<f64> = (0..3).map(|f| hand.finger(f).angle().to_degrees()).collect();
-            writeln!(out, "angles {:.4} {:.5} {:.5} {:.5}", (now - started).as_secs_f64(), a[0], a[1], a[2]).unwrap();
+            let t_s = (now - started).as_secs_f64();
+            let step_ms = longest_step.as_secs_f64() * 1e3;
+            writeln!(out, "angles {t_s:.4} {:.5} {:.5} {:.5} {step_ms:.3}", a[0], a[1], a[2]).unwrap();
             out.flush().unwrap();
+            longest_step = Duration::ZERO;
         }
         std::thread::sleep(Duration::from_micros(100));
     }
 }
 
-/// The plant's latest true angles, from its output.
-type Angles = Arc<Mutex<Vec<(f64, [f64; 3])>>>;
+/// One report of the plant: its time, s; the true angles, deg; its longest step since the last, ms.
+struct PlantReport {
+    t_s: f64,
+    angles_deg: [f64; 3],
+    longest_step_ms: f64,
+}
+
+/// The plant's reports, from its output.
+type Angles = Arc<Mutex<Vec<PlantReport>>>;
 
 fn start_plant() -> (Child, Angles) {
     let mut child = helper_process("closed_loop::closed_loop_plant_process").stderr(Stdio::inherit()).spawn().unwrap();
@@ -109,8 +130,13 @@ fn start_plant() -> (Child, Angles) {
     std::thread::spawn(move || {
         for line in out.lines().map_while(Result::ok) {
             let fields: Vec<f64> = line.split_whitespace().skip(1).filter_map(|f| f.parse().ok()).collect();
-            if line.starts_with("angles ") && fields.len() == 4 {
-                sink.lock().unwrap().push((fields[0], [fields[1], fields[2], fields[3]]));
+            if line.starts_with("angles ") && fields.len() == 5 {
+                let report = PlantReport {
+                    t_s: fields[0],
+                    angles_deg: [fields[1], fields[2], fields[3]],
+                    longest_step_ms: fields[4],
+                };
+                sink.lock().unwrap().push(report);
             }
         }
     });
@@ -140,13 +166,20 @@ fn connect(instance: &str) -> Result<Hand, String> {
 /// Mean |θ − target| of the plant's true angles over the `window_s` before its latest report.
 fn steady_errors(angles: &Angles, targets: [f64; 3], window_s: f64) -> [f64; 3] {
     let reports = angles.lock().unwrap();
-    let end = reports.last().expect("plant reports").0;
-    let window: Vec<_> = reports.iter().filter(|(t, _)| *t > end - window_s).collect();
+    let end = reports.last().expect("plant reports").t_s;
+    let window: Vec<_> = reports.iter().filter(|r| r.t_s > end - window_s).collect();
     let mut errors = [0.0; 3];
     for (f, e) in errors.iter_mut().enumerate() {
-        *e = window.iter().map(|(_, a)| (a[f] - targets[f]).abs()).sum::<f64>() / window.len() as f64;
+        *e = window.iter().map(|r| (r.angles_deg[f] - targets[f]).abs()).sum::<f64>() / window.len() as f64;
     }
     errors
+}
+
+/// The plant's longest integration step over the `window_s` before its latest report, ms.
+fn longest_plant_step_ms(angles: &Angles, window_s: f64) -> f64 {
+    let reports = angles.lock().unwrap();
+    let end = reports.last().expect("plant reports").t_s;
+    reports.iter().filter(|r| r.t_s > end - window_s).map(|r| r.longest_step_ms).fold(0.0, f64::max)
 }
 
 /// Sends an angle setpoint. The emulated guest can stall for over a second (seen once in about ten
@@ -163,6 +196,82 @@ fn command_through_stalls(hand: &mut Hand, finger: &str, angle_deg: f64) -> Resu
         }
     }
     hand.command(finger, setpoint_kind::ANGLE, angle_deg, 1, 0)
+}
+
+type TelemetrySubscriber = iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, Telemetry, ()>;
+
+/// What one round measured.
+struct Round {
+    /// Mean |true angle − target| over the third second, deg.
+    errors: [f64; 3],
+    /// Mean |daemon's estimate − target| over the third second, deg.
+    estimate_errors: [f64; 3],
+    estimates: u32,
+    /// The plant's longest integration step over the round, ms.
+    longest_plant_step_ms: f64,
+    /// Periods the daemon's loop missed during the round.
+    overruns: u64,
+}
+
+/// Sends every finger to 10° and holds it there for a second, so that a round starts with a step.
+fn hold_at_start(hand: &mut Hand, telemetry: &TelemetrySubscriber, log: &dyn Fn() -> String) {
+    for finger in ["thumb", "index", "middle"] {
+        command_through_stalls(hand, finger, 10.0)
+            .unwrap_or_else(|e| panic!("{finger} to 10°: {e:?}; fingerd's log:\n{}", log()));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    while telemetry.receive().unwrap().is_some() {}
+}
+
+/// How long a round lasts, s: two seconds to settle and one measured.
+const ROUND_S: f64 = 3.0;
+
+/// Sends `targets` to thumb, index and middle, lets them settle for two seconds and measures the
+/// third.
+fn run_round(
+    hand: &mut Hand,
+    telemetry: &TelemetrySubscriber,
+    angles: &Angles,
+    targets: [f64; 3],
+    log: &dyn Fn() -> String,
+) -> Round {
+    let overruns_before = hand.status(Duration::from_secs(2)).expect("a status").overruns;
+    let sent = Instant::now();
+    for (finger, angle) in ["thumb", "index", "middle"].into_iter().zip(targets) {
+        command_through_stalls(hand, finger, angle)
+            .unwrap_or_else(|e| panic!("{finger} to {angle}°: {e:?}; fingerd's log:\n{}", log()));
+    }
+    // Two seconds to settle (the simulated hand settles in 0.15 s), then the plant's true angles
+    // over the last second, and the daemon's view of it.
+    let mut last = None;
+    let mut estimate_errors = [0.0f64; 3];
+    let mut estimates = 0;
+    while sent.elapsed() < Duration::from_secs_f64(ROUND_S) {
+        while let Some(s) = telemetry.receive().unwrap() {
+            if sent.elapsed() > Duration::from_secs(2) {
+                for (f, e) in estimate_errors.iter_mut().enumerate() {
+                    *e += (s.finger[f].theta_est_deg - targets[f]).abs();
+                }
+                estimates += 1;
+            }
+            last = Some(*s);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let last = last.expect("telemetry");
+    for (f, e) in estimate_errors.iter_mut().enumerate() {
+        let finger = &last.finger[f];
+        assert_eq!(finger.mode, mode::TRACKING, "finger {f} faults {:#x}; fingerd's log:\n{}", finger.faults, log());
+        *e /= f64::from(estimates.max(1));
+    }
+    let overruns = hand.status(Duration::from_secs(2)).expect("a status").overruns - overruns_before;
+    Round {
+        errors: steady_errors(angles, targets, 1.0),
+        estimate_errors,
+        estimates,
+        longest_plant_step_ms: longest_plant_step_ms(angles, ROUND_S),
+        overruns,
+    }
 }
 
 #[test]
@@ -191,55 +300,46 @@ fn closed_loop_setpoints_reach_their_angles_through_the_kernel() {
     // slowest: the arm64 guest has stalled for over a second then, and a round measured from there
     // missed by up to 4.8°. The rounds start once a first setpoint has been taken and held for a
     // second.
-    for finger in ["thumb", "index", "middle"] {
-        command_through_stalls(&mut hand, finger, 10.0)
-            .unwrap_or_else(|e| panic!("{finger} to 10°: {e:?}; fingerd's log:\n{}", log()));
-    }
-    std::thread::sleep(Duration::from_secs(1));
-    while telemetry.receive().unwrap().is_some() {}
+    hold_at_start(&mut hand, &telemetry, &log);
 
+    let rate_hz = 1.0 / Config::parse(KERNEL_HAND, "kernel-hand.toml").unwrap().period_s();
     for (round, targets) in [[30.0, 50.0, 20.0], [60.0, 15.0, 45.0]].into_iter().enumerate() {
-        let sent = Instant::now();
-        for (finger, angle) in ["thumb", "index", "middle"].into_iter().zip(targets) {
-            command_through_stalls(&mut hand, finger, angle)
-                .unwrap_or_else(|e| panic!("{finger} to {angle}°: {e:?}; fingerd's log:\n{}", log()));
-        }
-        // Two seconds to settle (the simulated hand settles in 0.15 s), then the plant's true angles
-        // over the last second, and the daemon's view of it.
-        let mut last = None;
-        let mut estimate_errors = [0.0f64; 3];
-        let mut estimates = 0;
-        while sent.elapsed() < Duration::from_secs(3) {
-            while let Some(s) = telemetry.receive().unwrap() {
-                if sent.elapsed() > Duration::from_secs(2) {
-                    for (f, e) in estimate_errors.iter_mut().enumerate() {
-                        *e += (s.finger[f].theta_est_deg - targets[f]).abs();
-                    }
-                    estimates += 1;
-                }
-                last = Some(*s);
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        let last = last.expect("telemetry");
-        for (f, e) in estimate_errors.iter_mut().enumerate() {
-            let finger = &last.finger[f];
-            assert_eq!(
-                finger.mode,
-                mode::TRACKING,
-                "finger {f} faults {:#x}; fingerd's log:\n{}",
-                finger.faults,
-                log()
+        let mut tries = 0;
+        loop {
+            let result = run_round(&mut hand, &telemetry, &angles, targets, &log);
+            println!(
+                "FIGURE closed_loop round {round}: targets {targets:?} deg; over the third second, mean |true angle - target| {:.4} / {:.4} / {:.4} deg, mean |daemon's estimate - target| {:.4} / {:.4} / {:.4} deg ({} telemetry samples); the plant's longest step {:.1} ms, the loop's overruns {}",
+                result.errors[0],
+                result.errors[1],
+                result.errors[2],
+                result.estimate_errors[0],
+                result.estimate_errors[1],
+                result.estimate_errors[2],
+                result.estimates,
+                result.longest_plant_step_ms,
+                result.overruns
             );
-            *e /= f64::from(estimates.max(1));
-        }
-        let errors = steady_errors(&angles, targets, 1.0);
-        println!(
-            "FIGURE closed_loop round {round}: targets {targets:?} deg; over the third second, mean |true angle - target| {:.4} / {:.4} / {:.4} deg, mean |daemon's estimate - target| {:.4} / {:.4} / {:.4} deg ({estimates} telemetry samples)",
-            errors[0], errors[1], errors[2], estimate_errors[0], estimate_errors[1], estimate_errors[2]
-        );
-        for (f, e) in errors.iter().enumerate() {
-            assert!(*e < GUEST_STEADY_TOLERANCE_DEG, "round {round}, finger {f}: steady error {e:.4} deg");
+            let missed = result.errors.iter().any(|e| *e >= GUEST_STEADY_TOLERANCE_DEG);
+            let starved = result.overruns as f64 > STARVED_OVERRUN_SHARE * ROUND_S * rate_hz;
+            if missed && starved && tries < 2 {
+                tries += 1;
+                println!(
+                    "NOTE closed_loop: round {round} missed while the guest was starved (the loop missed {} periods); run again",
+                    result.overruns
+                );
+                hold_at_start(&mut hand, &telemetry, &log);
+                continue;
+            }
+            for (f, e) in result.errors.iter().enumerate() {
+                assert!(
+                    *e < GUEST_STEADY_TOLERANCE_DEG,
+                    "round {round}, finger {f}: steady error {e:.4} deg (the plant's longest step {:.1} ms, the loop's overruns {}); fingerd's log:\n{}",
+                    result.longest_plant_step_ms,
+                    result.overruns,
+                    log()
+                );
+            }
+            break;
         }
     }
 
