@@ -34,10 +34,10 @@ const GUEST_STEADY_TOLERANCE_DEG: f64 = 1.0;
 
 /// A round in which the daemon's loop missed more than this share of its periods was run by a
 /// starved guest: the host's other work took the vCPUs (two busy loops on this machine's two cores
-/// made the loop miss 905 of a round's 3000 periods and the fingers 0.8–1.6° off, against 4–10
-/// missed idle). A starved loop holds a valve's command over the periods it misses; the daemon
-/// counts them, and README "The controller's known limits" says what they cost. Such a round that
-/// misses is run again from 10°, twice at most, with a NOTE.
+/// made the loop miss 905 of a round's 3000 periods and the fingers 0.8–1.6° off, against 4–62
+/// missed in idle runs of either guest). A starved loop holds a valve's command over the periods
+/// it misses; the daemon counts them, and README "The controller's known limits" says what they
+/// cost. Such a round that misses is run again from 10°, twice at most, with a NOTE.
 const STARVED_OVERRUN_SHARE: f64 = 0.05;
 
 /// (K1, K2) as driven: the two lines are two sysfs reads, and the daemon may switch both with one
@@ -120,11 +120,11 @@ struct PlantReport {
 }
 
 /// The plant's reports, from its output.
-type Angles = Arc<Mutex<Vec<PlantReport>>>;
+type PlantReports = Arc<Mutex<Vec<PlantReport>>>;
 
-fn start_plant() -> (Child, Angles) {
+fn start_plant() -> (Child, PlantReports) {
     let mut child = helper_process("closed_loop::closed_loop_plant_process").stderr(Stdio::inherit()).spawn().unwrap();
-    let angles: Angles = Arc::default();
+    let angles: PlantReports = Arc::default();
     let sink = Arc::clone(&angles);
     let out = BufReader::new(child.stdout.take().unwrap());
     std::thread::spawn(move || {
@@ -164,7 +164,7 @@ fn connect(instance: &str) -> Result<Hand, String> {
 }
 
 /// Mean |θ − target| of the plant's true angles over the `window_s` before its latest report.
-fn steady_errors(angles: &Angles, targets: [f64; 3], window_s: f64) -> [f64; 3] {
+fn steady_errors(angles: &PlantReports, targets: [f64; 3], window_s: f64) -> [f64; 3] {
     let reports = angles.lock().unwrap();
     let end = reports.last().expect("plant reports").t_s;
     let window: Vec<_> = reports.iter().filter(|r| r.t_s > end - window_s).collect();
@@ -176,7 +176,7 @@ fn steady_errors(angles: &Angles, targets: [f64; 3], window_s: f64) -> [f64; 3] 
 }
 
 /// The plant's longest integration step over the `window_s` before its latest report, ms.
-fn longest_plant_step_ms(angles: &Angles, window_s: f64) -> f64 {
+fn longest_plant_step_ms(angles: &PlantReports, window_s: f64) -> f64 {
     let reports = angles.lock().unwrap();
     let end = reports.last().expect("plant reports").t_s;
     reports.iter().filter(|r| r.t_s > end - window_s).map(|r| r.longest_step_ms).fold(0.0, f64::max)
@@ -231,7 +231,7 @@ const ROUND_S: f64 = 3.0;
 fn run_round(
     hand: &mut Hand,
     telemetry: &TelemetrySubscriber,
-    angles: &Angles,
+    angles: &PlantReports,
     targets: [f64; 3],
     log: &dyn Fn() -> String,
 ) -> Round {
