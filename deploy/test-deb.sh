@@ -26,6 +26,9 @@ while [ $# -gt 0 ]; do
   esac
 done
 arm64=aarch64-unknown-linux-gnu
+# What the package installs that the checks look at: the conffile, and the link that enables the unit.
+conffile=/etc/softfinger/hand.toml
+enabled_link=/etc/systemd/system/multi-user.target.wants/fingerd.service
 passed=0 failed=0
 check() { # check NAME COMMAND...: one line per check; a failure also shows the end of what it printed
   local output
@@ -60,11 +63,11 @@ for deb in "$amd64_deb" "$arm64_deb"; do
   contents=$(dpkg-deb --contents "$deb")
   check "$arch: Package softfinger" grep -qx " Package: softfinger" <<<"$info"
   check "$arch: depends on libc6 and adduser" grep -Eq "Depends: .*libc6.*adduser|Depends: .*adduser.*libc6" <<<"$info"
-  check "$arch: /etc/softfinger/hand.toml is a conffile" grep -qx "/etc/softfinger/hand.toml" \
+  check "$arch: $conffile is a conffile" grep -qx "$conffile" \
     < <(dpkg-deb --ctrl-tarfile "$deb" | tar -xO ./conffiles)
   check "$arch: postinst and the systemd scripts" grep -q "postinst" <<<"$info"
   for path in ./usr/bin/fingerd ./usr/bin/fingerctl ./usr/lib/systemd/system/fingerd.service \
-    ./usr/lib/udev/rules.d/99-softfinger.rules ./etc/softfinger/hand.toml; do
+    ./usr/lib/udev/rules.d/99-softfinger.rules ".$conffile"; do
     check "$arch: contains $path" grep -q " $path\$" <<<"$contents"
   done
 done
@@ -100,9 +103,9 @@ installs() { # installs ARCH DEB: installs, checks and purges the package in $ro
   cp "$deb" "$root/tmp/softfinger.deb"
   check "$arch: installs" in_root dpkg -i /tmp/softfinger.deb
   check "$arch: the user softfinger in gpio, spi and i2c" sh -c "chroot '$root' id -nG softfinger | tr ' ' '\n' | grep -cx 'gpio\|spi\|i2c' | grep -qx 3"
-  check "$arch: fingerd.service enabled" test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
+  check "$arch: fingerd.service enabled" test -L "$root$enabled_link"
   check "$arch: the package never starts fingerd" sh -c "! dpkg-deb --ctrl-tarfile '$deb' | tar -xO ./postinst | grep -q 'deb-systemd-invoke.*start'"
-  check "$arch: fingerd check-config /etc/softfinger/hand.toml" in_root fingerd check-config /etc/softfinger/hand.toml
+  check "$arch: fingerd check-config $conffile" in_root fingerd check-config "$conffile"
   check "$arch: fingerctl runs" in_root fingerctl --version
   purges "$arch"
 }
@@ -110,8 +113,8 @@ installs() { # installs ARCH DEB: installs, checks and purges the package in $ro
 purges() { # purges ARCH: purges the package from $root and checks that nothing of it is left
   local arch=$1 path
   check "$arch: purges" in_root dpkg --purge softfinger
-  for path in /usr/bin/fingerd /usr/bin/fingerctl /etc/softfinger/hand.toml /usr/lib/systemd/system/fingerd.service \
-    /usr/lib/udev/rules.d/99-softfinger.rules /etc/systemd/system/multi-user.target.wants/fingerd.service; do
+  for path in /usr/bin/fingerd /usr/bin/fingerctl "$conffile" /usr/lib/systemd/system/fingerd.service \
+    /usr/lib/udev/rules.d/99-softfinger.rules "$enabled_link"; do
     check "$arch: $path gone after the purge" test ! -e "$root$path"
   done
   check "$arch: dpkg knows no softfinger after the purge" sh -c "! chroot '$root' dpkg -s softfinger"
@@ -125,7 +128,7 @@ upgrades() {
   cp "$old" "$root/tmp/softfinger-old.deb"
   cp "$new" "$root/tmp/softfinger-new.deb"
   check "$arch: installs $(dpkg-deb --field "$old" Version) to upgrade from" in_root dpkg -i /tmp/softfinger-old.deb
-  echo "$local_edit" >> "$root/etc/softfinger/hand.toml"
+  echo "$local_edit" >> "$root$conffile"
   check "$arch: apt install upgrades" in_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q \
     /tmp/softfinger-new.deb </dev/null
   kept "$arch" "$(dpkg-deb --field "$new" Version)"
@@ -138,11 +141,11 @@ upgrades() {
 kept() { # kept ARCH VERSION: what must hold in $root after an upgrade or a roll back to VERSION
   local arch=$1 version=$2
   check "$arch: $version installed" test "$(in_root dpkg-query -W -f '${Version}' softfinger)" = "$version"
-  check "$arch: the local edit of hand.toml kept at $version" grep -qx "$local_edit" "$root/etc/softfinger/hand.toml"
+  check "$arch: the local edit of hand.toml kept at $version" grep -qx "$local_edit" "$root$conffile"
   check "$arch: fingerd.service still enabled at $version" \
-    test -L "$root/etc/systemd/system/multi-user.target.wants/fingerd.service"
+    test -L "$root$enabled_link"
   check "$arch: fingerd check-config of the edited hand.toml at $version" \
-    in_root fingerd check-config /etc/softfinger/hand.toml
+    in_root fingerd check-config "$conffile"
 }
 
 throwaway /
