@@ -362,6 +362,10 @@ impl Hand {
         lease_ms: u32,
     ) -> Result<u64, ClientError> {
         let finger = FingerName::new(finger).map_err(|e| ClientError::Input(e.to_string()))?;
+        // The ports first (the first command opens them, which may take a while): the stamp is taken
+        // just before the send, as the daemon judges its age.
+        let ports = self.command_ports()?;
+        ports.collect()?;
         self.sequence += 1;
         let setpoint = Setpoint {
             version: PROTOCOL_VERSION,
@@ -378,8 +382,7 @@ impl Hand {
             _reserved: 0,
         };
         let sequence = self.sequence;
-        let ports = self.command_ports()?;
-        ports.collect()?;
+        let ports = self.commands.as_mut().expect("opened above");
         if ports.pending.len() == MAX_OUTSTANDING {
             ports.pending.pop_front();
         }

@@ -319,8 +319,8 @@ pub fn serve<C: Clock>(
         }
         // Commands are answered on every wake, whoever woke the thread: a client that sends
         // without notifying is still served within a tick.
+        answer_commands(ports, &mut hand, clock, &mut counters);
         let now = clock.now_ns();
-        answer_commands(ports, &mut hand, now, &mut counters);
         if !ticked {
             continue;
         }
@@ -353,13 +353,14 @@ fn notify(ports: &Ports, id: usize, counters: &mut CommsCounters) {
     }
 }
 
-/// Judges every command waiting on the server, answers each on its own request, hands the loop the
-/// accepted ones, and tells waiting clients that verdicts are there.
-fn answer_commands(ports: &Ports, hand: &mut Hand<'_>, now: u64, counters: &mut CommsCounters) {
+/// Judges every command waiting on the server, each at the time it is taken (a receive may first
+/// connect to a new client), answers each on its own request, hands the loop the accepted ones,
+/// and tells waiting clients that verdicts are there.
+fn answer_commands<C: Clock>(ports: &Ports, hand: &mut Hand<'_>, clock: &C, counters: &mut CommsCounters) {
     let answered = drain(
         || ports.commands.receive(),
         |request, counters| {
-            let reply = judge(hand, request.payload(), now);
+            let reply = judge(hand, request.payload(), clock.now_ns());
             if request.send_copy(reply).is_err() {
                 counters.send_errors += 1;
             }
