@@ -30,7 +30,8 @@
 //! at a threshold does not make it blink); the hand loop may latch it. Plain numbers, no
 //! allocation, no clock: time is counted in control periods. A step that comes late (the loop
 //! woke up late: its pressure change covers periods whose commands the history counts as one), and
-//! those until the commands then in flight have surely arrived, are no evidence.
+//! those until the commands then in flight have surely arrived, are no evidence: they neither add
+//! to the sums nor age them.
 
 use softfinger_shared::Faults;
 
@@ -314,18 +315,11 @@ impl Diagnosis {
         let (fill_settled, vent_settled) = (settled(self.since_fill_issued), settled(self.since_vent_issued));
         let resting = fill_settled && vent_settled;
         // Every sum forgets at the same pace, so that what a valve did a while ago does not
-        // outweigh what it does now.
-        let keep = self.keep_evidence;
-        for o in [&mut self.fill, &mut self.vent] {
-            *o = Opening { expected: keep * o.expected, moved: keep * o.moved, leak_bound: keep * o.leak_bound };
+        // outweigh what it does now. A blind period neither adds evidence nor ages it (as for the
+        // balances below): a loop that often wakes late still gathers the memory's worth.
+        if !blind {
+            self.age_evidence();
         }
-        let r = &mut self.rest;
-        *r = Rest {
-            moved: keep * r.moved,
-            fill_scale: keep * r.fill_scale,
-            vent_scale: keep * r.vent_scale,
-            leak_bound: keep * r.leak_bound,
-        };
         match delivered {
             _ if blind => {}
             ValveCommand::Fill if flowing && vent_settled => {
@@ -379,6 +373,21 @@ impl Diagnosis {
             self.forget_leak();
         }
         self.hold(findings)
+    }
+
+    /// The valves' and the resting chamber's sums forget a period's share.
+    fn age_evidence(&mut self) {
+        let keep = self.keep_evidence;
+        for o in [&mut self.fill, &mut self.vent] {
+            *o = Opening { expected: keep * o.expected, moved: keep * o.moved, leak_bound: keep * o.leak_bound };
+        }
+        let r = &mut self.rest;
+        *r = Rest {
+            moved: keep * r.moved,
+            fill_scale: keep * r.fill_scale,
+            vent_scale: keep * r.vent_scale,
+            leak_bound: keep * r.leak_bound,
+        };
     }
 
     /// What is shown: a fault stands until the evidence has not shown all that is shown for
