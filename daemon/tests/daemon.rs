@@ -220,10 +220,12 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     let telemetry = hand.telemetry().unwrap();
     hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
     hand.command("middle", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
-    let sample = hold_until(&telemetry, 200, "middle at 30°", |s| near(s, 2, 30.0));
+    // Both, in either order: a loop that often wakes late (under an emulator) finds the fault later.
+    let sample = hold_until(&telemetry, 200, "middle at 30°, index's K1 reported as moving no air", |s| {
+        near(s, 2, 30.0) && s.finger[1].faults & softfinger_shared::fault::K1_NO_FLOW != 0
+    });
     let index = &sample.finger[1];
     assert!(index.k1 == 1 && index.p_meas_kpa < 1.0, "index asks for air that never comes: {index:?}");
-    assert_ne!(index.faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{index:?}");
     assert_eq!((index.mode, sample.finger[2].faults), (mode::TRACKING, 0), "middle is healthy");
 
     let bad = dir.path().join("bad.toml");
@@ -579,10 +581,11 @@ fn the_daemon_removes_what_killed_clients_leave_while_it_runs() {
             })
             .collect();
         for client in &mut clients {
-            // The test harness prints its own lines first.
+            // The test harness prints its own lines first, and with one test thread the test's
+            // name on the line the client's word ends.
             let stdout = std::io::BufReader::new(client.stdout.take().unwrap());
             let mut said = std::io::BufRead::lines(stdout).take(4).map_while(Result::ok);
-            assert!(said.any(|line| line == "connected"), "a client did not connect");
+            assert!(said.any(|line| line.ends_with("connected")), "a client did not connect");
         }
         with_clients = with_clients.max(iceoryx_files(&daemon.instance));
         for client in &mut clients {

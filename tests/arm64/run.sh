@@ -31,7 +31,11 @@ step() { # step NAME COMMAND...
 # simulator below, the kernel tests of tests/kernel/run.sh --arch arm64) reuse these artifacts.
 tests=(--workspace --all-targets --exclude softfinger-zenoh)
 step "arm64 build of the tests" cargo test --target "$target" "${tests[@]}" --no-run
-step "arm64 tests under qemu-aarch64" cargo test --target "$target" "${tests[@]}"
+# One test at a time: under the emulator one fingerd's SCHED_FIFO loop and comms thread take about
+# 1.3 of the two cores, so two daemons at once starve the tests' own clients (a lease lapsed, a
+# setpoint aged past 1 s before the daemon took it). (An environment variable: the benchmarks'
+# binaries take no --test-threads.)
+step "arm64 tests under qemu-aarch64" env RUST_TEST_THREADS=1 cargo test --target "$target" "${tests[@]}"
 
 # The simulator on both architectures, the same binaries' profile (test: optimised).
 cargo build -q --profile test -p softfinger-daemon --bin fingerd
