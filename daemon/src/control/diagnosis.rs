@@ -568,6 +568,33 @@ mod tests {
     }
 
     #[test]
+    fn a_loop_that_often_wakes_late_still_finds_a_valve_that_moves_no_air() {
+        // A late wake-up every 22 periods blinds the diagnosis for 1 + delay + 2.5 ms (19 periods
+        // here) of them: the other 3 still add up to the memory's worth (found at period 219; with
+        // the blind periods aging the evidence, never in 6000).
+        let (mut d, p) = (diagnosis(), 50e3);
+        let found = (0..2000).position(|k| {
+            if k % 22 == 0 {
+                d.late_wake_up();
+            }
+            d.step(p, ValveCommand::Fill, &known()).faults.contains(Faults::K1_NO_FLOW)
+        });
+        assert!(found.is_some_and(|k| k < 500), "found at {found:?}");
+        let (mut d, mut p) = (diagnosis(), 50e3);
+        let mut history = CommandHistory::default();
+        for k in 0..2000 {
+            if k % 22 == 0 {
+                d.late_wake_up();
+            }
+            let delivered = history.delivered(5, 0);
+            history.push(ValveCommand::Fill);
+            p += model_rate(p, delivered) * H;
+            let faults = d.step(p, ValveCommand::Fill, &known()).faults;
+            assert!(faults.is_empty(), "a working K1 found {faults:?} at period {k}");
+        }
+    }
+
+    #[test]
     fn a_pressure_that_falls_with_k1_open_is_a_lost_supply() {
         let (mut d, mut p) = (diagnosis(), 150e3);
         // The supply line at atmosphere: K1 lets the chamber out.
