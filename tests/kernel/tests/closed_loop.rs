@@ -24,8 +24,8 @@ use crate::devices::{I2cStub, SimLine, SpiAdcSim, ads1115_register, helper_proce
 /// not met here: under TCG the loop misses about 3 % of its periods (a late wake-up stretches a
 /// valve pulse) and the plant sees the valve lines only every ~0.5 ms. On one host the x86-64
 /// guest gave 0.07–0.16° and the arm64 guest, emulated about half as fast, 0.06–0.53°; on a slower
-/// host (2 cores of a 2.0 GHz Xeon) the x86-64 guest gave 0.08–0.52° over three runs and the
-/// arm64 one 0.34–0.87° in one (README, "The kernel-device tests on an arm64 kernel"). Both are
+/// host (2 cores of a 2.0 GHz Xeon) the x86-64 guest gave 0.08–0.72° over four runs and the
+/// arm64 one 0.16–0.87° over two (README, "The kernel-device tests on an arm64 kernel"). Both are
 /// held to 1°.
 const GUEST_STEADY_TOLERANCE_DEG: f64 = 1.0;
 
