@@ -522,22 +522,38 @@ mod tests {
     }
 
     /// Runs `periods` periods of `command` on a chamber whose pressure moves by `rate(p, delivered)`
-    /// Pa/s; returns the period at which `fault` was first found.
+    /// Pa/s; returns the period at which any of `faults` was first found.
     fn first(
         d: &mut Diagnosis,
         p: &mut f64,
         command: ValveCommand,
         periods: usize,
-        fault: Faults,
+        faults: Faults,
+        rate: impl Fn(f64, ValveCommand) -> f64,
+    ) -> Option<usize> {
+        first_waking_late(d, p, command, periods, None, faults, rate)
+    }
+
+    /// `first`, with the loop waking late every `late_every` periods, if given.
+    fn first_waking_late(
+        d: &mut Diagnosis,
+        p: &mut f64,
+        command: ValveCommand,
+        periods: usize,
+        late_every: Option<usize>,
+        faults: Faults,
         rate: impl Fn(f64, ValveCommand) -> f64,
     ) -> Option<usize> {
         let mut history = CommandHistory::default();
         let mut found = None;
         for k in 0..periods {
+            if late_every.is_some_and(|every| k % every == 0) {
+                d.late_wake_up();
+            }
             let delivered = history.delivered(5, 0);
             history.push(command);
             *p += rate(*p, delivered) * H;
-            if d.step(*p, command, &known()).faults.contains(fault) && found.is_none() {
+            if d.step(*p, command, &known()).faults.intersects(faults) && found.is_none() {
                 found = Some(k);
             }
         }
@@ -572,26 +588,13 @@ mod tests {
         // A late wake-up every 22 periods blinds the diagnosis for 1 + delay + 2.5 ms (19 periods
         // here) of them: the other 3 still add up to the memory's worth (found at period 219; with
         // the blind periods aging the evidence, never in 6000).
-        let (mut d, p) = (diagnosis(), 50e3);
-        let found = (0..2000).position(|k| {
-            if k % 22 == 0 {
-                d.late_wake_up();
-            }
-            d.step(p, ValveCommand::Fill, &known()).faults.contains(Faults::K1_NO_FLOW)
-        });
+        let (mut d, mut p) = (diagnosis(), 50e3);
+        let found =
+            first_waking_late(&mut d, &mut p, ValveCommand::Fill, 2000, Some(22), Faults::K1_NO_FLOW, |_, _| 0.0);
         assert!(found.is_some_and(|k| k < 500), "found at {found:?}");
         let (mut d, mut p) = (diagnosis(), 50e3);
-        let mut history = CommandHistory::default();
-        for k in 0..2000 {
-            if k % 22 == 0 {
-                d.late_wake_up();
-            }
-            let delivered = history.delivered(5, 0);
-            history.push(ValveCommand::Fill);
-            p += model_rate(p, delivered) * H;
-            let faults = d.step(p, ValveCommand::Fill, &known()).faults;
-            assert!(faults.is_empty(), "a working K1 found {faults:?} at period {k}");
-        }
+        let found = first_waking_late(&mut d, &mut p, ValveCommand::Fill, 2000, Some(22), Faults::all(), model_rate);
+        assert_eq!(found, None, "a working K1 is no fault");
     }
 
     #[test]
