@@ -1,5 +1,6 @@
 //! The hand loop allocates nothing once it runs: a counting global allocator watches this thread
-//! while the loop cycles with setpoints changing and telemetry being drained.
+//! while the loop cycles with setpoints changing, late wake-ups whose missed periods it replays, and
+//! telemetry being drained.
 
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, SafeAction, Target};
@@ -30,20 +31,24 @@ fn the_hand_loop_does_not_allocate_after_start() {
 
     let before = allocations();
     let mut drained = 0u64;
+    let mut now_ns = 99 * period_ns;
     for k in 100..20_100u64 {
+        // Every 97th cycle wakes 30 periods late.
+        let periods = if k % 97 == 0 { 31 } else { 1 };
+        now_ns += periods * period_ns;
         if k % 1000 == 0 {
             let angle = (10.0 + (k / 1000 % 5) as f64 * 10.0).to_radians();
             for (i, input) in ports.commands.iter_mut().enumerate() {
-                let lease = if i == 0 { (k + 500) * period_ns } else { 0 };
+                let lease = if i == 0 { now_ns + 500 * period_ns } else { 0 };
                 input.write(FingerCommand {
                     target: Target::Angle(angle),
                     lease_until_ns: lease,
                     clear_faults: 0,
-                    stamp_ns: k * period_ns,
+                    stamp_ns: now_ns,
                 });
             }
         }
-        hand.cycle(k * period_ns, config.period_s(), LoopTiming::default());
+        hand.cycle(now_ns, periods as f64 * config.period_s(), LoopTiming::default());
         if k % 7 == 0 {
             while ports.telemetry.pop().is_some() {
                 drained += 1;
