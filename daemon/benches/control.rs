@@ -1,7 +1,5 @@
-//! Benchmarks of the control core: one controller step (target: under 1 µs), the step after a late
-//! wake-up that replays the periods the loop missed (10 of them, and the most it replays), and the
-//! simulator's speed against real time for one finger at a 5 kHz loop with 20 µs plant steps
-//! (target: 200× or more).
+//! Benchmarks of the control core: one controller step (target: under 1 µs) and the simulator's speed
+//! against real time for one finger at a 5 kHz loop with 20 µs plant steps (target: 200× or more).
 //!
 //! Run with `cargo bench -p softfinger-daemon --bench control`.
 
@@ -9,7 +7,6 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
-use softfinger::control::finger_controller::MAX_COASTED_PERIODS;
 use softfinger::sim::runner::{self, Setup};
 use softfinger::sim::scenario::Scenario;
 
@@ -34,15 +31,6 @@ fn controller_step(c: &mut Criterion) {
             controller.step(measurement());
         }
         group.bench_function(law.name(), |b| b.iter(|| black_box(controller.step(black_box(measurement())))));
-        for missed in [10, MAX_COASTED_PERIODS] {
-            let elapsed_s = f64::from(missed + 1) * config.period_s();
-            group.bench_function(format!("{}_after_{missed}_missed_periods", law.name()), |b| {
-                b.iter(|| {
-                    controller.elapsed(black_box(elapsed_s));
-                    black_box(controller.step(black_box(measurement())))
-                })
-            });
-        }
     }
     group.finish();
 }

@@ -1,6 +1,5 @@
 //! The hand loop allocates nothing once it runs: a counting global allocator watches this thread
-//! while the loop cycles with setpoints changing, late wake-ups whose missed periods it replays, and
-//! telemetry being drained.
+//! while the loop cycles with setpoints changing, late wake-ups and telemetry being drained.
 
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, SafeAction, Target};

@@ -69,10 +69,7 @@ pub struct AsmcEso {
     learning: Option<ValveLearning>,
     /// The commands of the last periods.
     history: CommandHistory,
-    /// The observer has started from a measurement since the last reset.
-    observing: bool,
-    /// The last measurement, until the observer's next step takes it in.
-    unread_measurement: Option<f64>,
+    last_measurement: Option<f64>,
     e_hat: f64,
     sliding: f64,
 }
@@ -99,8 +96,7 @@ impl AsmcEso {
             valves_known: prior,
             learning: learning.map(|limits| ValveLearning::new(prior, limits)),
             history: CommandHistory::default(),
-            observing: false,
-            unread_measurement: None,
+            last_measurement: None,
             e_hat: 0.0,
             sliding: 0.0,
         }
@@ -109,8 +105,7 @@ impl AsmcEso {
     /// Forgets the past (after a fault or at start): the next measurement restarts the observer.
     /// What was learned of the valves is kept.
     pub fn reset(&mut self) {
-        self.observing = false;
-        self.unread_measurement = None;
+        self.last_measurement = None;
         self.history.clear();
         self.e_hat = 0.0;
         if let Some(learning) = self.learning.as_mut() {
@@ -124,16 +119,6 @@ impl AsmcEso {
     pub fn late_wake_up(&mut self) {
         if let Some(learning) = self.learning.as_mut() {
             learning.restart();
-        }
-    }
-
-    /// A period the loop missed (it woke up late) while the valves kept `held`: the observer
-    /// predicts through it without a measurement, and the command goes into the history as issued
-    /// again, so that the next step sees the air the held command moved in its time.
-    pub fn coast(&mut self, held: ValveCommand) {
-        if self.observing {
-            self.advance_observer();
-            self.history.push(held);
         }
     }
 
@@ -176,13 +161,16 @@ impl AsmcEso {
         let (reference_pa, reference_rate) = (reference.pressure, reference.pressure_rate);
         let h = self.period_s;
         let delay = self.valves_known.delay_periods;
-        if self.observing {
-            self.advance_observer();
-        } else {
-            self.eso.reset(measured_pa);
-            self.observing = true;
+        match self.last_measurement {
+            None => self.eso.reset(measured_pa),
+            Some(previous) => {
+                // The command that reaches the chamber now was issued `delay` periods before the last.
+                let delivered = self.delivered(delay);
+                let flow = self.flow(delivered, self.eso.z1.max(0.0));
+                self.eso.step(previous, flow, h);
+            }
         }
-        self.unread_measurement = Some(measured_pa);
+        self.last_measurement = Some(measured_pa);
 
         let predicted = self.predict_ahead();
         let lead_s = delay as f64 * h;
@@ -224,17 +212,6 @@ impl AsmcEso {
             self.valves_known = learning.learned();
         }
         command
-    }
-
-    /// Moves the observer on by one period: with the measurement not yet taken in, if there is one.
-    fn advance_observer(&mut self) {
-        // The command that reaches the chamber now was issued `delay` periods before the last.
-        let delivered = self.delivered(self.valves_known.delay_periods);
-        let flow = self.flow(delivered, self.eso.z1.max(0.0));
-        match self.unread_measurement.take() {
-            Some(measured_pa) => self.eso.step(measured_pa, flow, self.period_s),
-            None => self.eso.predict(flow, self.period_s),
-        }
     }
 
     /// The pressure expected when a command issued now takes effect: z1 plus the effect of the

@@ -34,14 +34,6 @@ impl Eso {
         self.z1 += dt * z1_rate;
     }
 
-    /// One step of `dt` without a measurement (a period the loop missed): the estimate moves with
-    /// the flow alone. z2 follows the model's error at the observer's bandwidth; carried through a
-    /// gap, one noisy correction's kick to it would become a pressure error as long as the gap (a
-    /// loop starved for up to 60 ms at a time then over-pressured its finger).
-    pub fn predict(&mut self, delivered_flow: f64, dt: f64) {
-        self.z1 += dt * (self.b_hat * delivered_flow);
-    }
-
     /// b̂, Pa/kg.
     pub fn b_hat(&self) -> f64 {
         self.b_hat

@@ -15,10 +15,6 @@ use crate::model::angle_map::AngleMap;
 /// A period that comes more than this many periods after the last is a late wake-up of the loop.
 const LATE_WAKE_UP_PERIODS: f64 = 1.5;
 
-/// The most periods a late wake-up replays (the cost of a replayed period is one reference step and
-/// one observer prediction): 100 ms at the default 5 kHz, the default `loop.stall_ms`.
-pub const MAX_COASTED_PERIODS: u32 = 500;
-
 /// The pressure law of a finger.
 #[derive(Clone, Debug)]
 pub enum PressureLaw {
@@ -80,29 +76,15 @@ impl FingerController {
     }
 
     /// The time since the last period, s, as the loop measured it. After a late wake-up the
-    /// periods the loop missed, in which the valves kept their last command, are replayed without
-    /// a measurement: the reference moves on in time, the realiser counts the held command's
-    /// periods, and the observer predicts the air it moved (up to `MAX_COASTED_PERIODS`). The
-    /// pressure's change then covers periods of commands that the valve learning would count as one:
-    /// it forgets its measurements (keeping what it learned), lest it learn the valves' flow as
-    /// many times theirs, and the diagnosis takes no evidence from it.
+    /// pressure's change covers periods of commands counted as one: the valve learning forgets its
+    /// measurements (keeping what it learned), lest it learn the valves' flow as many times theirs,
+    /// and the diagnosis takes no evidence from it.
     pub fn elapsed(&mut self, elapsed_s: f64) {
-        if elapsed_s <= LATE_WAKE_UP_PERIODS * self.period_s {
-            return;
-        }
-        self.diagnosis.late_wake_up();
-        let missed = (elapsed_s / self.period_s).round() - 1.0;
-        for _ in 0..(missed as u32).min(MAX_COASTED_PERIODS) {
-            let held = self.realiser.coast();
-            if !self.replan {
-                self.shaper.step();
-                if let PressureLaw::AsmcEso(law) = &mut self.law {
-                    law.coast(held);
-                }
+        if elapsed_s > LATE_WAKE_UP_PERIODS * self.period_s {
+            self.diagnosis.late_wake_up();
+            if let PressureLaw::AsmcEso(law) = &mut self.law {
+                law.late_wake_up();
             }
-        }
-        if let PressureLaw::AsmcEso(law) = &mut self.law {
-            law.late_wake_up();
         }
     }
 

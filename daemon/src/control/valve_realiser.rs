@@ -131,12 +131,6 @@ impl ValveRealiser {
         self.switch(desired)
     }
 
-    /// A period the loop missed (it woke up late): the valves kept their command, which counts
-    /// towards its minimum on-time and its rest as if issued again. Returns it.
-    pub fn coast(&mut self) -> ValveCommand {
-        self.apply(self.command)
-    }
-
     /// Switches at once, ignoring the minimum on-time and the pacing (safety overrides).
     pub fn force(&mut self, command: ValveCommand) -> ValveCommand {
         self.refill();

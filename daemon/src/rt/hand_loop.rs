@@ -626,37 +626,6 @@ mod tests {
     }
 
     #[test]
-    fn the_periods_a_late_loop_missed_are_replayed_by_the_observer() {
-        // A step to 50°: once K1 has been open for 50 periods, the loop wakes 40 periods (8 ms)
-        // late, K1 open all the while. The observer predicts through the missed periods with the
-        // command the valves held, so its estimate keeps up with the chamber; counted as one
-        // period, it lagged the chamber by the air of the other 39.
-        let (mut hand, mut ports) = rig(1, 4096);
-        ports.commands[0].write(angle_command(50.0, 0));
-        let mut now_ns = 0;
-        let mut k1_open_for = 0;
-        while k1_open_for < 50 {
-            now_ns += PERIOD_NS;
-            hand.cycle(now_ns, PERIOD_NS as f64 * 1e-9, LoopTiming::default());
-            let sample = ports.telemetry.pop().expect("telemetry every cycle");
-            k1_open_for = if sample.finger[0].k1 == 1 { k1_open_for + 1 } else { 0 };
-            assert!(now_ns < 1_000_000_000, "K1 never stayed open for 50 periods");
-        }
-        let before_kpa = pa_to_kpa(hand.backend.hand.finger(0).pressure_pa());
-        now_ns += 40 * PERIOD_NS;
-        hand.cycle(now_ns, 40.0 * PERIOD_NS as f64 * 1e-9, LoopTiming::default());
-        let sample = ports.telemetry.pop().expect("telemetry every cycle");
-        let chamber_kpa = pa_to_kpa(hand.backend.hand.finger(0).pressure_pa());
-        let gap_kpa = sample.finger[0].z1_kpa - chamber_kpa;
-        assert!(chamber_kpa - before_kpa > 10.0, "K1 moved only {:.1} kPa in the 40 periods", chamber_kpa - before_kpa);
-        assert!(gap_kpa.abs() < 2.0, "the estimate is {gap_kpa:.2} kPa off the chamber after the late wake-up");
-        while ports.telemetry.pop().is_some() {}
-        run_late(&mut hand, &ports, &mut now_ns, 5000, |_| 0);
-        let angle_deg = hand.backend.hand.finger(0).angle().to_degrees();
-        assert!((angle_deg - 50.0).abs() < 0.3, "settled at {angle_deg:.2}°");
-    }
-
-    #[test]
     fn late_wake_ups_are_no_fault_of_the_finger() {
         // Steps, a lease that lapses (the finger vents), and steps again, as a loop starved by
         // other real-time work runs them: one cycle in eight wakes 1 to 300 periods (0.2–60 ms)
@@ -684,63 +653,6 @@ mod tests {
             | fault::LEAK;
         let found = Faults::from_bits_retain(seen & diagnosed);
         assert!(found.is_empty(), "found {found:?} on a healthy finger");
-        // Replaying the periods it missed, it also tracks: when it counted them as one, it held
-        // 46.8° for 40° at the end.
-        let angle_deg = hand.backend.hand.finger(0).angle().to_degrees();
-        assert!((angle_deg - 40.0).abs() < 1.0, "{angle_deg:.2}° for 40°");
-    }
-
-    /// The kernel tests' hand (1 kHz, three fingers), simulated in-process.
-    fn kernel_hand() -> (HandLoop<SimHand>, LoopPorts, u64) {
-        let config = Config::parse(include_str!("../../../tests/kernel/kernel-hand.toml"), "kernel-hand.toml").unwrap();
-        let supply_kpa = config.supply.pressure_kpa;
-        let controllers = (config.fingers.iter())
-            .map(|f| LoopFinger {
-                controller: f.controller(config.period_s(), ControllerKind::AsmcEso, supply_kpa),
-                safe_action: SafeAction::Vent,
-                latch_diagnosis: true,
-            })
-            .collect();
-        let (hand, ports) = HandLoop::new(controllers, config.sim_hand(7), 1, 8192);
-        (hand, ports, (config.period_s() * 1e9) as u64)
-    }
-
-    #[test]
-    #[ignore = "a figure: cargo test --release -p softfinger-daemon --lib late_wake_up_figures -- --ignored --nocapture"]
-    fn late_wake_up_figures() {
-        // The kernel closed-loop test's rounds on its hand, simulated in-process, with a share of
-        // the cycles waking 1 to `most` periods late: the mean |true angle - target| over each
-        // round's third second, over the rounds and fingers.
-        for (share_percent, most) in [(0, 0), (5, 2), (5, 5), (8, 10)] {
-            let (mut hand, mut ports, period_ns) = kernel_hand();
-            let (mut now_ns, mut cycle, mut sum, mut count) = (0u64, 0u64, 0.0, 0.0);
-            for targets in [[30.0, 50.0, 20.0], [60.0, 15.0, 45.0], [10.0, 70.0, 35.0]] {
-                for (finger, deg) in targets.iter().enumerate() {
-                    ports.commands[finger].write(FingerCommand { stamp_ns: now_ns, ..angle_command(*deg, 0) });
-                }
-                let start_ns = now_ns;
-                while now_ns - start_ns < 3_000_000_000 {
-                    let h = cycle.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40;
-                    let late = if h % 100 < share_percent { 1 + (h >> 8) % most } else { 0 };
-                    let elapsed_ns = (1 + late) * period_ns;
-                    now_ns += elapsed_ns;
-                    cycle += 1;
-                    hand.cycle(now_ns, elapsed_ns as f64 * 1e-9, LoopTiming::default());
-                    while ports.telemetry.pop().is_some() {}
-                    if now_ns - start_ns > 2_000_000_000 {
-                        for (finger, deg) in targets.iter().enumerate() {
-                            sum += (hand.backend.finger(finger).angle().to_degrees() - deg).abs();
-                            count += 1.0;
-                        }
-                    }
-                }
-            }
-            let lateness = if most == 0 {
-                "no cycle late".to_string()
-            } else {
-                format!("{share_percent} % of cycles 1-{most} periods late")
-            };
-            println!("FIGURE late wake-ups, {lateness}: mean steady error {:.3} deg", sum / count);
-        }
+        // (It does not track well so: 46.8° for 40° at the end; only the diagnosis is asserted.)
     }
 }
