@@ -2,7 +2,7 @@
 //! simulated plant (the physics of `[plant]` for each finger) and the hardware hand's spec. The configuration itself is data and
 //! its checks; this is where it becomes controllers and plants.
 
-use crate::config::{Config, ControllerKind, FingerConfig, PlantConfig, ShutdownValves};
+use crate::config::{Config, ControllerKind, FingerConfig, PlantConfig, ShutdownValves, SimTime};
 use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
 use crate::control::diagnosis::{Diagnosis, LeakLimits};
 use crate::control::finger_controller::{FingerController, PressureLaw};
@@ -18,7 +18,7 @@ use crate::model::chamber::{Chamber, ChamberGeometry, Gas};
 use crate::model::finger::FingerDynamics;
 use crate::model::sensor::SensorModel;
 use crate::model::valve_flow::{IsoValve, ValvePair};
-use crate::sim::plant::{FingerPlant, FingerPlantParams, SimHand};
+use crate::sim::plant::{FingerPlant, FingerPlantParams, PlantTime, SimHand};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3, mm_to_m, mpa_to_pa};
 
 /// Why a configuration does not describe a hardware hand (a validated hardware configuration
@@ -92,13 +92,23 @@ impl Config {
         })
     }
 
-    /// The simulated hand of this configuration at its supply, finger i's noise seeded `first_seed + i`.
+    /// The simulated hand of this configuration at its supply, finger i's noise seeded `first_seed + i`,
+    /// its time passing as `hardware.sim_time` says.
     pub fn sim_hand(&self, first_seed: u64) -> SimHand {
+        let time = match self.hardware.sim_time {
+            SimTime::Lockstep => PlantTime::Lockstep { period_s: self.period_s() },
+            SimTime::Wall => PlantTime::Wall,
+        };
+        self.sim_hand_in(first_seed, time)
+    }
+
+    /// The simulated hand of this configuration, its time passing as `time` says.
+    pub fn sim_hand_in(&self, first_seed: u64, time: PlantTime) -> SimHand {
         let supply = self.supply.pressure_kpa;
         let plants = (self.fingers.iter().zip(first_seed..))
             .map(|(f, seed)| FingerPlant::new(self.plant_params(f, supply), seed))
             .collect();
-        SimHand::new(plants)
+        SimHand::new(plants, time)
     }
 
     /// The physical truth of a simulated finger at a supply pressure (kPa gauge).

@@ -2,14 +2,18 @@
 //!
 //! - [`model`]: the physics of a finger (angle map, valves, chamber, bending, sensor, leaks).
 //! - [`control`]: the pure control core (reference shaping, ASMC-ESO, hysteresis baseline, valves).
-//! - [`hw`]: the traits that the hardware drivers and the simulated plant implement.
-//! - [`rt`]: the real-time loop's clock, schedule and hand loop.
+//! - [`interface`]: the traits that the hardware drivers and the simulated plant implement;
+//!   [`hw`]: the Raspberry Pi's drivers.
+//! - [`rt`]: the real-time loop's clock, schedule and hand loop; [`daemon`]: the daemon's core,
+//!   its comms thread on iceoryx2 and `fingerd run`.
 //! - [`sim`]: the plant-in-the-loop backend, scenarios, the offline simulator and its metrics.
 //! - [`config`]: the configuration file; [`calibrate`]: fitting a finger's angle map;
-//!   [`commission`]: identifying a finger's valves and chamber on its backend.
+//!   [`calibrate_angle`]: the procedure that measures it on the rig; [`commission`]: identifying a
+//!   finger's valves and chamber on its backend.
 
 pub mod assemble;
 pub mod calibrate;
+pub mod calibrate_angle;
 pub mod commission;
 pub mod config;
 pub mod control;

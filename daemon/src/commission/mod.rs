@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::config::{Config, FingerConfig};
 use crate::interface::ValveCommand;
-use crate::interface::{PressureInputs, ValveBank};
+use crate::interface::{CycleTime, PressureInputs, ValveBank};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
 use analysis::FlowFit;
 use procedure::{Experiment, Record, Step, Valve};
@@ -98,7 +98,8 @@ pub fn steps(finger: &FingerConfig, supply_kpa: f64, period_s: f64) -> (Vec<Step
 }
 
 /// Runs the experiment on finger `index` of a hand (the other fingers vented), one period per
-/// `pace` call, which advances a simulated plant or waits for the next period on hardware.
+/// `pace` call, which waits for the next period on hardware (a simulated plant in lockstep
+/// advances by a period at each read).
 pub fn run<B: ValveBank + PressureInputs>(
     hand: &mut B,
     fingers: usize,
@@ -111,8 +112,12 @@ pub fn run<B: ValveBank + PressureInputs>(
     let mut experiment = Experiment::new(steps, ceiling_pa, period_s);
     let mut measured = vec![0.0; fingers];
     let mut commands = vec![ValveCommand::Vent; fingers];
+    let period_ns = (period_s * 1e9).round() as u64;
+    let mut cycle = 0;
     let outcome = loop {
-        if let Err(e) = hand.read(&mut measured) {
+        let time = CycleTime { now_ns: cycle * period_ns, elapsed_s: period_s };
+        cycle += 1;
+        if let Err(e) = hand.read(&time, &mut measured) {
             break Err(CommissionError::from(e));
         }
         match experiment.step(measured[index]) {
@@ -189,12 +194,13 @@ pub fn identify(record: &Record, finger: &FingerConfig, supply_kpa: f64) -> Resu
 
 /// Commissions finger `finger` of `config` on its simulated plant with noise seed `seed`.
 pub fn commission_simulated(config: &Config, finger: &FingerConfig, seed: u64) -> Result<Identified, CommissionError> {
-    use crate::sim::plant::{FingerPlant, SimHand};
+    use crate::sim::plant::{FingerPlant, PlantTime, SimHand};
     let supply = config.supply.pressure_kpa;
     let period = config.period_s();
-    let mut hand = SimHand::new(vec![FingerPlant::new(config.plant_params(finger, supply), seed)]);
+    let plant = FingerPlant::new(config.plant_params(finger, supply), seed);
+    let mut hand = SimHand::new(vec![plant], PlantTime::Lockstep { period_s: period });
     let (steps, ceiling) = steps(finger, supply, period);
-    let record = run(&mut hand, 1, 0, steps, ceiling, period, |hand| hand.advance(period))?;
+    let record = run(&mut hand, 1, 0, steps, ceiling, period, |_| {})?;
     identify(&record, finger, supply)
 }
 

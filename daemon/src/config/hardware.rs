@@ -25,6 +25,19 @@ pub enum BackendKind {
     Hardware,
 }
 
+/// How the simulated backend's time passes (`sim_time`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SimTime {
+    /// One loop period per cycle, however late the loop wakes: the plant's physics are the
+    /// same on a busy host as on an idle one.
+    #[default]
+    Lockstep,
+    /// The time the loop measured between its cycles: a late wake-up lets the plant run on with
+    /// the valves as they were, as a real finger would.
+    Wall,
+}
+
 /// What the valve lines are set to at start and at shutdown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -40,6 +53,8 @@ pub enum ShutdownValves {
 #[serde(deny_unknown_fields, default)]
 pub struct HardwareConfig {
     pub backend: BackendKind,
+    /// How the simulated plant's time passes (the simulated backend only).
+    pub sim_time: SimTime,
     pub shutdown: ShutdownValves,
     /// At stop, vent this long before releasing the lines.
     pub shutdown_vent_ms: f64,
@@ -65,6 +80,7 @@ impl Default for HardwareConfig {
     fn default() -> Self {
         Self {
             backend: BackendKind::Sim,
+            sim_time: SimTime::Lockstep,
             shutdown: ShutdownValves::Vent,
             shutdown_vent_ms: 500.0,
             zero_settle_ms: 500.0,

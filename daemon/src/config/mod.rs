@@ -16,7 +16,9 @@ use crate::toml_input::{InputError, Source, read_file};
 use schema::{Range, config_table};
 
 pub use finger_defaults::FingerDefaults;
-pub use hardware::{AdcConfig, AdcKind, BackendKind, HardwareConfig, SensorConfig, ShutdownValves, ValvesConfig};
+pub use hardware::{
+    AdcConfig, AdcKind, BackendKind, HardwareConfig, SensorConfig, ShutdownValves, SimTime, ValvesConfig,
+};
 pub use plant::{PlantConfig, PlantOverrides};
 
 /// The simulated finger of `config/sim.toml`, built in: what `fingerd simulate` uses without

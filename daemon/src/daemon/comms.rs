@@ -1,10 +1,11 @@
-//! The comms thread: it owns every iceoryx2 port. An iceoryx2 WaitSet wakes it when a client
-//! notifies `command_ready` after sending a command, and on a 1 ms interval. On a wake it answers
-//! every pending command (request-response: each verdict reaches only its client) and hands the
-//! loop the accepted ones; on the interval it also forwards the loop's telemetry, ends lapsed
-//! leases, reports faults, refuses protocol-1 setpoints, publishes the status (ten times a second,
-//! the latest kept for late subscribers) and removes what dead clients left. Nothing on the command
-//! path sleeps. The daemon creates every service with explicit QoS; clients open them.
+//! The comms thread: it owns every iceoryx2 port and speaks the wire for the daemon's core
+//! (`core`). An iceoryx2 WaitSet wakes it when a client notifies `command_ready` after sending a
+//! command, and on a 1 ms interval. On a wake it answers every pending command (request-response:
+//! each verdict reaches only its client); on the interval it also runs the core's tick (lapsed
+//! leases, the loop's telemetry, faults, owners), refuses protocol-1 setpoints, publishes the status
+//! (ten times a second, the latest kept for late subscribers) and removes what dead clients left.
+//! Nothing on the command path sleeps. The daemon creates every service with explicit QoS; clients
+//! open them.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -16,15 +17,13 @@ use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use softfinger_shared::{
-    CONFIG_TEXT_LEN, ConfigRequest, ConfigText, FingerStatus, LegacySetpoint, MAX_FINGERS, PROTOCOL_VERSION,
-    REASON_LEN, Setpoint, SetpointReply, Status, Telemetry, event, fault, iceoryx_config, refusal, service, text_field,
+    CONFIG_TEXT_LEN, ConfigRequest, ConfigText, LegacySetpoint, PROTOCOL_VERSION, Setpoint, SetpointReply, Status,
+    Telemetry, event, iceoryx_config, refusal, service, text_field,
 };
 
-use crate::daemon::arbiter::{Arbiter, Verdict};
+use crate::daemon::core::{Core, Outbox, reply};
 use crate::daemon::housekeeping::Report;
 use crate::rt::clock::Clock;
-use crate::rt::hand_loop::LoopPorts;
-use crate::rt::stall_watch::Heartbeat;
 use crate::rt::thread::StatsOutput;
 
 /// Most clients that may send commands at once (each a request-response client port).
@@ -236,15 +235,6 @@ fn failure(what: &'static str, instance: &str, error: impl std::error::Error + S
     CommsError::Iceoryx { what, instance: instance.to_owned(), source: Box::new(error) }
 }
 
-/// What the status reports that does not change while the daemon runs.
-pub struct StatusTemplate {
-    /// The configuration in effect, as TOML (`Config::effective_toml`), served on `config`.
-    pub config_toml: String,
-    pub rate_hz: f64,
-    pub real_time: bool,
-    pub fingers: Vec<FingerStatus>,
-}
-
 /// Errors on the comms thread: counted and logged by the caller, never fatal to the loop.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct CommsCounters {
@@ -252,33 +242,37 @@ pub struct CommsCounters {
     pub receive_errors: u64,
 }
 
-/// What the comms thread works with besides its ports.
-pub struct Hand<'a> {
-    pub arbiter: &'a mut Arbiter,
-    /// The loop's ends of the exchange.
-    pub loop_ports: &'a mut LoopPorts,
-    pub stats: &'a mut StatsOutput,
-    pub template: &'a StatusTemplate,
-    /// To the housekeeping thread.
-    pub log: &'a std::sync::mpsc::Sender<Report>,
-    /// The loop's heartbeat: its supervisor's stall trips show here before the loop runs again.
-    pub heartbeat: &'a Heartbeat,
+/// The core's outbox on the wire: telemetry on its publisher, events on the notifier, reports to
+/// the housekeeping thread; a failed send is counted.
+struct Wire<'a> {
+    ports: &'a Ports,
+    log: &'a std::sync::mpsc::Sender<Report>,
+    counters: &'a mut CommsCounters,
 }
 
-/// What the comms thread remembers between wakes: what telemetry last said of each finger, and
-/// what it last reported.
-struct Seen {
-    trips: u64,
-    owners: [u64; MAX_FINGERS],
-    faults: [u32; MAX_FINGERS],
-    modes: [u8; MAX_FINGERS],
-    setpoints_deg: [f64; MAX_FINGERS],
+impl Outbox for Wire<'_> {
+    fn telemetry(&mut self, sample: &Telemetry) {
+        if self.ports.telemetry.send_copy(*sample).is_err() {
+            self.counters.send_errors += 1;
+        }
+    }
+
+    fn event(&mut self, id: usize) {
+        notify(self.ports, id, self.counters);
+    }
+
+    fn report(&mut self, report: Report) {
+        let _ = self.log.send(report);
+    }
 }
 
-/// Serves until `stop` is raised; fails only if the WaitSet cannot be set up.
+/// Serves `core` until `stop` is raised, on `clock` (the loop's); the loop's statistics reach the
+/// status and the log, and the log's lines go to `log`. Fails only if the WaitSet cannot be set up.
 pub fn serve<C: Clock>(
     ports: &Ports,
-    hand: Hand<'_>,
+    core: &mut Core,
+    stats: &mut StatsOutput,
+    log: &std::sync::mpsc::Sender<Report>,
     clock: &C,
     stop: &AtomicBool,
 ) -> Result<CommsCounters, CommsError> {
@@ -290,14 +284,6 @@ pub fn serve<C: Clock>(
         .map_err(fail("waitset", instance))?;
     let ready = waitset.attach_notification(&ports.command_ready).map_err(fail("waitset", instance))?;
     let tick = waitset.attach_interval(TICK).map_err(fail("waitset", instance))?;
-    let mut seen = Seen {
-        trips: 0,
-        owners: [0; MAX_FINGERS],
-        faults: [0; MAX_FINGERS],
-        modes: [0; MAX_FINGERS],
-        setpoints_deg: [0.0; MAX_FINGERS],
-    };
-    let mut hand = hand;
     let mut ticks: u64 = 0;
     notify(ports, event::STARTED, &mut counters);
     while !stop.load(Ordering::Relaxed) {
@@ -319,28 +305,27 @@ pub fn serve<C: Clock>(
         }
         // Commands are answered on every wake, whoever woke the thread: a client that sends
         // without notifying is still served within a tick.
-        answer_commands(ports, &mut hand, clock, &mut counters);
+        answer_commands(ports, core, log, clock, &mut counters);
         let now = clock.now_ns();
         if !ticked {
             continue;
         }
         ticks += 1;
-        refuse_legacy_setpoints(ports, hand.arbiter.epoch(), &mut counters);
-        answer_config_requests(ports, &hand.template.config_toml, &mut counters);
-        for (index, command) in hand.arbiter.expire(now) {
-            hand.loop_ports.commands[index].write(command);
-        }
-        forward_telemetry(ports, &mut hand, &mut seen, &mut counters);
-        report_owners(ports, &hand, &mut seen, &mut counters);
+        refuse_legacy_setpoints(ports, core.epoch(), &mut counters);
+        answer_config_requests(ports, &core.template().config_toml, &mut counters);
+        core.tick(now, &mut Wire { ports, log, counters: &mut counters });
         if ticks % CLEANUP_TICKS == 0 {
             // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
             remove_stale_resources(ports.node.config());
         }
         if ticks % STATS_LOG_TICKS == 0 {
-            let _ = hand.log.send(Report::Stats(*hand.stats.read()));
+            let _ = log.send(Report::Stats(*stats.read()));
         }
         if ticks % STATUS_TICKS == 1 {
-            publish_status(ports, &mut hand, &seen, now, &mut counters);
+            if ports.status.send_copy(core.status(now, stats.read())).is_err() {
+                counters.send_errors += 1;
+            }
+            notify(ports, event::STATUS_PUBLISHED, &mut counters);
         }
     }
     notify(ports, event::SHUTDOWN, &mut counters);
@@ -354,13 +339,19 @@ fn notify(ports: &Ports, id: usize, counters: &mut CommsCounters) {
 }
 
 /// Judges every command waiting on the server, each at the time it is taken (a receive may first
-/// connect to a new client), answers each on its own request, hands the loop the accepted ones,
-/// and tells waiting clients that verdicts are there.
-fn answer_commands<C: Clock>(ports: &Ports, hand: &mut Hand<'_>, clock: &C, counters: &mut CommsCounters) {
+/// connect to a new client), answers each on its own request, and tells waiting clients that
+/// verdicts are there.
+fn answer_commands<C: Clock>(
+    ports: &Ports,
+    core: &mut Core,
+    log: &std::sync::mpsc::Sender<Report>,
+    clock: &C,
+    counters: &mut CommsCounters,
+) {
     let answered = drain(
         || ports.commands.receive(),
         |request, counters| {
-            let reply = judge(hand, request.payload(), clock.now_ns());
+            let reply = core.command(request.payload(), clock.now_ns(), &mut Wire { ports, log, counters });
             if request.send_copy(reply).is_err() {
                 counters.send_errors += 1;
             }
@@ -392,45 +383,6 @@ fn drain<T, E>(
                 return taken;
             }
         }
-    }
-}
-
-/// The arbiter's verdict on one command as its reply; an accepted command reaches the loop.
-fn judge(hand: &mut Hand<'_>, setpoint: &Setpoint, now: u64) -> SetpointReply {
-    let (verdict, command) = hand.arbiter.submit(setpoint, now);
-    if let Some((index, command)) = command {
-        hand.loop_ports.commands[index].write(command);
-    }
-    let (accepted, code, reason) = match verdict {
-        Verdict::Accepted => (1, refusal::NONE, String::new()),
-        Verdict::Refused { code, reason } => {
-            let _ = hand.log.send(Report::Refused {
-                finger: setpoint.finger.as_str().to_owned(),
-                client_id: setpoint.client_id,
-                reason: reason.clone(),
-            });
-            (0, code, reason)
-        }
-    };
-    reply(setpoint.client_id, setpoint.sequence, setpoint.finger, (accepted, code, &reason), hand.arbiter.epoch())
-}
-
-fn reply(
-    client_id: u64,
-    sequence: u64,
-    finger: softfinger_shared::FingerName,
-    (accepted, reason_code, reason): (u8, u8, &str),
-    epoch: u32,
-) -> SetpointReply {
-    SetpointReply {
-        version: PROTOCOL_VERSION,
-        accepted,
-        reason_code,
-        epoch,
-        client_id,
-        sequence,
-        finger,
-        reason: text_field::<REASON_LEN>(reason),
     }
 }
 
@@ -476,89 +428,4 @@ fn refuse_legacy_setpoints(ports: &Ports, epoch: u32, counters: &mut CommsCounte
         },
         counters,
     );
-}
-
-/// Publishes the loop's telemetry and raises a fault event for every fault newly latched.
-fn forward_telemetry(ports: &Ports, hand: &mut Hand<'_>, seen: &mut Seen, counters: &mut CommsCounters) {
-    let fingers = hand.template.fingers.len();
-    let mut fault_rose = false;
-    let trips = hand.heartbeat.trips();
-    if trips != seen.trips {
-        // The loop stalled: every finger is faulted, though no telemetry says so yet.
-        seen.trips = trips;
-        fault_rose = true;
-        for finger_faults in seen.faults.iter_mut().take(fingers) {
-            *finger_faults |= fault::LOOP_STALLED;
-        }
-    }
-    const LATCHING: u32 = fault::LATCHING;
-    while let Some(sample) = hand.loop_ports.telemetry.pop() {
-        for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
-            let f = &sample.finger[i];
-            let latched = f.faults & LATCHING;
-            fault_rose |= latched & !seen.faults[i] != 0;
-            if latched != seen.faults[i] & LATCHING {
-                let finger = hand.template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
-                let flags = if latched == 0 { 0 } else { f.faults };
-                let _ = hand.log.send(Report::Faults { finger, flags });
-            }
-            seen.faults[i] = f.faults;
-            seen.modes[i] = f.mode;
-            seen.setpoints_deg[i] = f.setpoint_deg;
-        }
-        if ports.telemetry.send_copy(sample).is_err() {
-            counters.send_errors += 1;
-        }
-    }
-    if fault_rose {
-        notify(ports, event::FAULT, counters);
-    }
-}
-
-/// Logs and announces (a status event) every change of a finger's owner.
-fn report_owners(ports: &Ports, hand: &Hand<'_>, seen: &mut Seen, counters: &mut CommsCounters) {
-    for (i, base) in hand.template.fingers.iter().enumerate() {
-        let owner = hand.arbiter.report(i).owner.map_or(0, |o| o.client_id);
-        if owner != seen.owners[i] {
-            seen.owners[i] = owner;
-            let _ = hand.log.send(Report::Owner { finger: base.name.as_str().to_owned(), client_id: owner });
-            notify(ports, event::STATUS, counters);
-        }
-    }
-}
-
-fn publish_status(ports: &Ports, hand: &mut Hand<'_>, seen: &Seen, now: u64, counters: &mut CommsCounters) {
-    let loop_stats = *hand.stats.read();
-    let template = hand.template;
-    let mut status = Status {
-        version: PROTOCOL_VERSION,
-        finger_count: template.fingers.len() as u8,
-        real_time: template.real_time.into(),
-        epoch: hand.arbiter.epoch(),
-        rate_hz: template.rate_hz,
-        cycles: loop_stats.cycles,
-        overruns: loop_stats.overruns,
-        max_wake_latency_ns: loop_stats.max_wake_latency_ns,
-        max_execution_ns: loop_stats.max_execution_ns,
-        telemetry_dropped: loop_stats.telemetry_dropped,
-        finger: [template.fingers[0]; MAX_FINGERS],
-    };
-    for (i, base) in template.fingers.iter().enumerate() {
-        let report = hand.arbiter.report(i);
-        status.finger[i] = FingerStatus {
-            setpoint_deg: seen.setpoints_deg[i],
-            owner_client_id: report.owner.map_or(0, |o| o.client_id),
-            owner_priority: report.owner.map_or(0, |o| o.priority),
-            lease_left_ms: report.owner.map_or(0, |o| o.lease_until_ns.saturating_sub(now) / 1_000_000),
-            setpoints_accepted: report.accepted,
-            setpoints_refused: report.refused,
-            faults: seen.faults[i],
-            mode: seen.modes[i],
-            ..*base
-        };
-    }
-    if ports.status.send_copy(status).is_err() {
-        counters.send_errors += 1;
-    }
-    notify(ports, event::STATUS_PUBLISHED, counters);
 }

@@ -10,14 +10,17 @@ use softfinger_shared::{FingerName, FingerStatus, mode};
 
 use crate::config::{BackendKind, Config};
 use crate::daemon::arbiter::{Arbiter, FingerLimits};
-use crate::daemon::comms::{self, StatusTemplate};
+use crate::daemon::comms;
+use crate::daemon::core::{Core, StatusTemplate};
 use crate::daemon::housekeeping;
 use crate::daemon::supervisor::{self, Supervisor};
 use crate::hw::hardware_hand::HardwareHand;
 use crate::interface::Backend;
 use crate::rt::clock::{Clock, MonotonicClock};
-use crate::rt::hand_loop::{HandLoop, LoopFinger};
+use crate::rt::hand_loop::{HandLoop, LoopFinger, LoopPorts};
+use crate::rt::stall_watch::Heartbeat;
 use crate::rt::thread::{RealTimeSettings, loop_channels, make_real_time, run_loop};
+use crate::rt::truth::Truth;
 use crate::sim::plant::PlantEvent;
 
 /// Why `fingerd run` could not run, or stopped badly.
@@ -93,27 +96,21 @@ pub fn run(config: &Config, instance: &str, plant_events: &[(f64, usize, PlantEv
             for &(at_s, finger, event) in plant_events {
                 hand.schedule(at_s, finger, event);
             }
-            serve(config, instance, hand, "the simulated plant", std::time::Duration::ZERO, stop)
+            let backend = "the simulated plant";
+            serve(config, instance, hand, backend, std::time::Duration::ZERO, MonotonicClock, stop)
         }
         BackendKind::Hardware if !plant_events.is_empty() => Err(RunError::ScenarioOnHardware),
         BackendKind::Hardware => {
             let backend = HardwareHand::open(&config.hand_spec()?)?;
             let vent = std::time::Duration::from_secs_f64(config.hardware.shutdown_vent_ms * 1e-3);
-            serve(config, instance, backend, "the hardware backend", vent, stop)
+            serve(config, instance, backend, "the hardware backend", vent, MonotonicClock, stop)
         }
     }
 }
 
-/// Serves the hand on `backend` until a signal; at stop, vents for `shutdown_vent` before the
-/// backend is dropped.
-fn serve<B: Backend + Send + 'static>(
-    config: &Config,
-    instance: &str,
-    backend: B,
-    backend_name: &str,
-    shutdown_vent: std::time::Duration,
-    signalled: &AtomicBool,
-) -> Result<(), RunError> {
+/// The hand loop of `config` on `backend`, every finger's controller built from its configuration,
+/// and the comms thread's ends of its exchange.
+pub fn hand_loop<B: Backend + Truth>(config: &Config, backend: B) -> (HandLoop<B>, LoopPorts) {
     let period_s = config.period_s();
     let supply = config.supply.pressure_kpa;
     let fingers = config
@@ -125,35 +122,15 @@ fn serve<B: Backend + Send + 'static>(
             latch_diagnosis: f.diagnosis.latch,
         })
         .collect();
-    let (hand, mut loop_ports) =
-        HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), 8192);
-    let (heartbeat, emergency) = (hand.heartbeat(), hand.emergency_stop());
-    let ports = comms::create(instance)?;
+    HandLoop::new(fingers, backend, u64::from(config.control_loop.telemetry_decimation), TELEMETRY_QUEUE_LEN)
+}
 
-    let (stop, mut stats_in, mut stats_out) = loop_channels();
-    let settings =
-        RealTimeSettings { priority: config.control_loop.priority, cpu: config.control_loop.cpu, lock_memory: true };
-    let (report_tx, report_rx) = std::sync::mpsc::channel();
-    let period_ns = (period_s * 1e9).round() as u64;
-    let loop_stop = Arc::clone(&stop);
-    let loop_thread = std::thread::Builder::new()
-        .name("fingerd-loop".into())
-        .spawn(move || {
-            let _ = report_tx.send(make_real_time(&settings));
-            let hand = run_loop(hand, &MonotonicClock, period_ns, &loop_stop, &mut stats_in);
-            hand.into_backend().deactivate(shutdown_vent);
-        })
-        .map_err(thread("loop"))?;
-    let report = report_rx.recv().map_err(|_| RunError::LoopDiedAtStart)?;
-    for refused in [&report.fifo_refused, &report.mlock_refused, &report.affinity_refused].into_iter().flatten() {
-        tracing::warn!("real time refused: {refused}");
-    }
-    if config.control_loop.require_real_time && !report.real_time() {
-        stop.store(true, Ordering::Relaxed);
-        let _ = loop_thread.join();
-        return Err(RunError::RealTimeRefused);
-    }
+/// Telemetry samples the loop may hold for the comms thread: 1.6 s at 5 kHz.
+const TELEMETRY_QUEUE_LEN: usize = 8192;
 
+/// The daemon's core of `config` for the loop of `loop_ports` and `heartbeat`, under `epoch`.
+pub fn core(config: &Config, loop_ports: LoopPorts, heartbeat: Arc<Heartbeat>, epoch: u32, real_time: bool) -> Core {
+    let supply = config.supply.pressure_kpa;
     let limits = config
         .fingers
         .iter()
@@ -164,12 +141,10 @@ fn serve<B: Backend + Send + 'static>(
             max_pressure_kpa: f.limits.max_pressure_kpa.min(supply),
         })
         .collect();
-    let epoch = fresh_epoch();
-    let mut arbiter = Arbiter::new(limits, epoch);
     let template = StatusTemplate {
         config_toml: config.effective_toml(),
         rate_hz: config.control_loop.rate_hz,
-        real_time: report.real_time(),
+        real_time,
         fingers: config
             .fingers
             .iter()
@@ -190,6 +165,51 @@ fn serve<B: Backend + Send + 'static>(
             })
             .collect(),
     };
+    Core::new(Arbiter::new(limits, epoch), loop_ports, template, heartbeat)
+}
+
+/// Serves the hand on `backend` until a signal, the loop and the comms thread on `clock`; at stop,
+/// vents for `shutdown_vent` before the backend is dropped.
+fn serve<B: Backend + Truth + Send + 'static, C: Clock + Clone + Send + 'static>(
+    config: &Config,
+    instance: &str,
+    backend: B,
+    backend_name: &str,
+    shutdown_vent: std::time::Duration,
+    clock: C,
+    signalled: &AtomicBool,
+) -> Result<(), RunError> {
+    let (hand, loop_ports) = hand_loop(config, backend);
+    let (heartbeat, emergency) = (hand.heartbeat(), hand.emergency_stop());
+    let ports = comms::create(instance)?;
+
+    let (stop, mut stats_in, mut stats_out) = loop_channels();
+    let settings =
+        RealTimeSettings { priority: config.control_loop.priority, cpu: config.control_loop.cpu, lock_memory: true };
+    let (report_tx, report_rx) = std::sync::mpsc::channel();
+    let period_ns = (config.period_s() * 1e9).round() as u64;
+    let loop_stop = Arc::clone(&stop);
+    let loop_clock = clock.clone();
+    let loop_thread = std::thread::Builder::new()
+        .name("fingerd-loop".into())
+        .spawn(move || {
+            let _ = report_tx.send(make_real_time(&settings));
+            let hand = run_loop(hand, &loop_clock, period_ns, &loop_stop, &mut stats_in);
+            hand.into_backend().deactivate(shutdown_vent);
+        })
+        .map_err(thread("loop"))?;
+    let report = report_rx.recv().map_err(|_| RunError::LoopDiedAtStart)?;
+    for refused in [&report.fifo_refused, &report.mlock_refused, &report.affinity_refused].into_iter().flatten() {
+        tracing::warn!("real time refused: {refused}");
+    }
+    if config.control_loop.require_real_time && !report.real_time() {
+        stop.store(true, Ordering::Relaxed);
+        let _ = loop_thread.join();
+        return Err(RunError::RealTimeRefused);
+    }
+
+    let epoch = fresh_epoch();
+    let mut core = core(config, loop_ports, Arc::clone(&heartbeat), epoch, report.real_time());
     let names: Vec<&str> = config.fingers.iter().map(|f| f.name.as_str()).collect();
     tracing::info!(
         "instance {instance:?}, epoch {epoch:#x}: {} finger(s) {names:?} at {} Hz on {backend_name}{}",
@@ -215,17 +235,8 @@ fn serve<B: Backend + Send + 'static>(
             tracing::warn!("comms thread: real time refused: {refused}");
         }
     }
-    let clock = MonotonicClock;
     let started = clock.now_ns();
-    let hand = comms::Hand {
-        arbiter: &mut arbiter,
-        loop_ports: &mut loop_ports,
-        stats: &mut stats_out,
-        template: &template,
-        log: &log,
-        heartbeat: &heartbeat,
-    };
-    let served = comms::serve(&ports, hand, &clock, signalled);
+    let served = comms::serve(&ports, &mut core, &mut stats_out, &log, &clock, signalled);
     supervisor::notify_stopping();
     drop(log);
     let _ = housekeeper.join();

@@ -13,7 +13,8 @@ use crate::hw::gpio_valves::{FingerValveLines, GpioValveBank};
 use crate::hw::mcp320x_spi::Mcp320xSpi;
 use crate::hw::pressure_sensor::{SensorChannel, Transfer};
 use crate::hw::sampler::{AdcDevice, SampleSlot, SampledChannel, SampledPressures, Sampler};
-use crate::interface::{Backend, HardwareError, PressureInputs, ValveBank, ValveCommand};
+use crate::interface::{Backend, CycleTime, HardwareError, PressureInputs, ValveBank, ValveCommand};
+use crate::rt::truth::Truth;
 
 /// What a hardware hand is opened from, in the drivers' own terms (the configuration builds it).
 #[derive(Debug, Clone, PartialEq)]
@@ -203,14 +204,17 @@ impl ValveBank for HardwareHand {
 }
 
 impl PressureInputs for HardwareHand {
-    fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
-        self.pressures.read(gauge_pa)
+    fn read(&mut self, time: &CycleTime, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
+        self.pressures.read(time, gauge_pa)
     }
 
     fn faults(&self, finger: usize) -> softfinger_shared::Faults {
         self.pressures.faults(finger)
     }
 }
+
+/// A real hand knows no truth beyond its readings.
+impl Truth for HardwareHand {}
 
 impl Backend for HardwareHand {
     fn emergency_stop(&self) -> Arc<dyn crate::interface::EmergencyStop> {

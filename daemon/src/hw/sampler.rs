@@ -12,7 +12,7 @@ use softfinger_shared::{Faults, fault};
 
 use crate::hw::error::HwError;
 use crate::hw::pressure_sensor::{SensorChannel, SensorFault};
-use crate::interface::{HardwareError, PressureInputs};
+use crate::interface::{CycleTime, HardwareError, PressureInputs};
 use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::thread::{RealTimeSettings, make_real_time};
 
@@ -150,7 +150,8 @@ impl SampledPressures {
 }
 
 impl PressureInputs for SampledPressures {
-    fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
+    /// The newest conversion of every channel, whenever the cycle runs.
+    fn read(&mut self, _time: &CycleTime, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
         if gauge_pa.len() != self.slots.len() {
             return Err(HardwareError::WrongCount { count: gauge_pa.len(), fingers: self.slots.len() });
         }
@@ -245,6 +246,9 @@ mod tests {
         panic!("timed out");
     }
 
+    /// The samplers keep their own time: the loop's is of no matter to them.
+    const ANY_TIME: CycleTime = CycleTime { now_ns: 0, elapsed_s: 0.0 };
+
     #[test]
     fn readings_are_zeroed_published_and_go_stale_when_the_sampler_stops() {
         let volts = Arc::new(AtomicU64::new(0.5f64.to_bits()));
@@ -263,20 +267,20 @@ mod tests {
         volts.store(0.9f64.to_bits(), Ordering::Relaxed);
         let mut p = [0.0; 2];
         wait_for(|| {
-            inputs.read(&mut p).unwrap();
+            inputs.read(&ANY_TIME, &mut p).unwrap();
             (p[0] - 100e3).abs() < 1.0 && (p[1] - 100e3).abs() < 1.0
         });
 
         fail.store(true, Ordering::Relaxed);
         wait_for(|| {
             std::thread::sleep(std::time::Duration::from_millis(1));
-            inputs.read(&mut p).unwrap();
+            inputs.read(&ANY_TIME, &mut p).unwrap();
             p[0].is_nan()
         });
         assert!(inputs.faults(0).contains(Faults::SENSOR_READ_ERROR));
         fail.store(false, Ordering::Relaxed);
         wait_for(|| {
-            inputs.read(&mut p).unwrap();
+            inputs.read(&ANY_TIME, &mut p).unwrap();
             p[0].is_finite()
         });
 
@@ -284,7 +288,7 @@ mod tests {
         // The first read may still bring the sampler's last conversion; then 4 reads without a new
         // one (more than the 3 allowed) make the readings stale.
         for _ in 0..5 {
-            inputs.read(&mut p).unwrap();
+            inputs.read(&ANY_TIME, &mut p).unwrap();
         }
         assert!(p[0].is_nan() && p[1].is_nan(), "no new conversion for 4 reads");
         assert!(inputs.faults(1).contains(Faults::SENSOR_STALE));

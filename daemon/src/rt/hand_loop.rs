@@ -12,8 +12,10 @@ use softfinger_shared::{Faults, FingerTelemetry, LoopTiming, MAX_FINGERS, PROTOC
 use triple_buffer::{Input, Output, triple_buffer};
 
 use crate::control::finger_controller::{FingerController, Override};
+use crate::interface::CycleTime;
 use crate::interface::{Backend, ValveCommand};
 use crate::rt::stall_watch::Heartbeat;
+use crate::rt::truth::Truth;
 use crate::units::{pa_to_kpa, rad_to_deg};
 
 /// What a finger is to do.
@@ -86,7 +88,7 @@ struct FingerSlot {
 }
 
 /// The control cycle of one hand.
-pub struct HandLoop<B: Backend> {
+pub struct HandLoop<B: Backend + Truth> {
     fingers: Vec<FingerSlot>,
     backend: B,
     measured: Vec<f64>,
@@ -101,7 +103,7 @@ pub struct HandLoop<B: Backend> {
     trips_seen: u64,
 }
 
-impl<B: Backend> HandLoop<B> {
+impl<B: Backend + Truth> HandLoop<B> {
     /// A loop over `controllers` (at most `MAX_FINGERS`), every finger vented; telemetry every
     /// `decimation` cycles into a queue of `queue_len` samples.
     pub fn new(fingers: Vec<LoopFinger>, backend: B, decimation: u64, queue_len: usize) -> (Self, LoopPorts) {
@@ -139,6 +141,15 @@ impl<B: Backend> HandLoop<B> {
             trips_seen: 0,
         };
         (hand, LoopPorts { commands: inputs, telemetry })
+    }
+
+    /// The backend (a test's simulated plant: its truth, its scheduled events).
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
+    pub fn backend_mut(&mut self) -> &mut B {
+        &mut self.backend
     }
 
     /// The backend, for the end of its lifecycle once the loop has stopped.
@@ -180,8 +191,7 @@ impl<B: Backend> HandLoop<B> {
                 slot.latched |= Faults::LOOP_STALLED;
             }
         }
-        self.backend.elapse(elapsed_s);
-        let read = self.backend.read(&mut self.measured);
+        let read = self.backend.read(&CycleTime { now_ns, elapsed_s }, &mut self.measured);
         if read.is_err() {
             self.hardware_errors += 1;
             self.measured.fill(f64::NAN);
@@ -205,7 +215,8 @@ impl<B: Backend> HandLoop<B> {
             let (command, report) = slot.cycle(now_ns, self.measured[i], sensor_faults);
             self.valves[i] = command;
             if let Some(sample) = sample.as_mut() {
-                sample.finger[i] = FingerTelemetry { theta_true_deg: rad_to_deg(self.backend.true_angle(i)), ..report };
+                sample.finger[i] =
+                    FingerTelemetry { theta_true_deg: rad_to_deg(self.backend.true_angle_rad(i)), ..report };
             }
         }
         if self.backend.write(&self.valves).is_err() {
@@ -328,7 +339,7 @@ mod tests {
     use super::*;
     use crate::config::{Config, ControllerKind, SIM_CONFIG};
     use crate::interface::{HardwareError, PressureInputs, ValveBank};
-    use crate::sim::plant::{FingerPlant, SimHand};
+    use crate::sim::plant::{FingerPlant, PlantTime, SimHand};
 
     const PERIOD_NS: u64 = 200_000;
 
@@ -351,8 +362,8 @@ mod tests {
     }
 
     impl PressureInputs for Rig {
-        fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
-            self.hand.read(gauge_pa)?;
+        fn read(&mut self, time: &CycleTime, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
+            self.hand.read(time, gauge_pa)?;
             if self.sensor_dead {
                 gauge_pa.fill(f64::NAN);
             }
@@ -368,11 +379,9 @@ mod tests {
         fn deactivate(self, vent: std::time::Duration) {
             self.hand.deactivate(vent);
         }
-
-        fn elapse(&mut self, elapsed_s: f64) {
-            self.hand.advance(elapsed_s);
-        }
     }
+
+    impl Truth for Rig {}
 
     fn rig(fingers: usize, queue_len: usize) -> (HandLoop<Rig>, LoopPorts) {
         rig_with(fingers, queue_len, SafeAction::Vent)
@@ -389,7 +398,8 @@ mod tests {
             })
             .collect();
         let plants = (0..fingers).map(|i| FingerPlant::new(config.plant_params(finger, 380.0), i as u64)).collect();
-        let rig = Rig { hand: SimHand::new(plants), sensor_dead: false, valves_refuse: false };
+        // The plant in wall time: the late wake-ups these tests inject let it run on.
+        let rig = Rig { hand: SimHand::new(plants, PlantTime::Wall), sensor_dead: false, valves_refuse: false };
         HandLoop::new(controllers, rig, 1, queue_len)
     }
 

@@ -6,3 +6,4 @@ pub mod hand_loop;
 pub mod schedule;
 pub mod stall_watch;
 pub mod thread;
+pub mod truth;

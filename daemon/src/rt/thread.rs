@@ -13,6 +13,7 @@ use crate::interface::Backend;
 use crate::rt::clock::Clock;
 use crate::rt::hand_loop::HandLoop;
 use crate::rt::schedule::PeriodicSchedule;
+use crate::rt::truth::Truth;
 
 /// How the loop thread asks for real time.
 #[derive(Debug, Clone, PartialEq)]
@@ -93,7 +94,7 @@ fn prefault_stack() {
 pub type StatsOutput = Output<LoopStats>;
 
 /// Runs `hand` on `clock` every `period_ns` until `stop` is raised, then vents every finger.
-pub fn run_loop<B: Backend, C: Clock>(
+pub fn run_loop<B: Backend + Truth, C: Clock>(
     mut hand: HandLoop<B>,
     clock: &C,
     period_ns: u64,

@@ -2,7 +2,8 @@
 //! the finger's second-order bending and the pressure sensor, and the faults they can suffer
 //! (stuck valves, a lost supply, a stuck or offset sensor), scheduled in plant time. It implements
 //! the same `ValveBank` and `PressureInputs` traits as the hardware drivers, and is deterministic
-//! for a given seed.
+//! for a given seed. Its time passes when it is read: by one loop period per read in lockstep,
+//! whenever the loop wakes, or by the time the loop measured since its last cycle (`PlantTime`).
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -11,7 +12,7 @@ use rand_distr::{Distribution, StandardNormal};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::interface::{Backend, EmergencyStop, HardwareError, PressureInputs, ValveBank, ValveCommand};
+use crate::interface::{Backend, CycleTime, EmergencyStop, HardwareError, PressureInputs, ValveBank, ValveCommand};
 use crate::model::angle_map::AngleMap;
 use crate::model::chamber::Chamber;
 use crate::model::finger::{FingerDynamics, FingerState};
@@ -19,6 +20,7 @@ use crate::model::leak::Leaks;
 use crate::model::sensor::SensorModel;
 use crate::model::valve_actuator::ValveActuator;
 use crate::model::valve_flow::ValvePair;
+use crate::rt::truth::Truth;
 use crate::units::ATMOSPHERE_PA;
 
 /// The physical truth of one simulated finger.
@@ -178,10 +180,24 @@ impl FingerPlant {
     }
 }
 
+/// How much plant time passes between two reads of a simulated hand.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantTime {
+    /// One loop period of `period_s` per read, however late the loop woke: the plant's physics
+    /// depend on the cycles run, never on the host's scheduler.
+    Lockstep { period_s: f64 },
+    /// The time the loop measured since its previous cycle: a late wake-up lets the plant run on
+    /// with the valves as they were, as a real finger would (to study late wake-ups).
+    Wall,
+}
+
 /// A simulated hand: its fingers, the plant's clock and what is to happen to the fingers.
 #[derive(Clone, Debug)]
 pub struct SimHand {
     fingers: Vec<FingerPlant>,
+    time: PlantTime,
+    /// Whether it has been read: the first read finds the plant at rest, at time 0.
+    read_once: bool,
     now_s: f64,
     /// Scheduled events in time order, as (at_s, finger, event); the first `applied` have happened.
     events: Vec<(f64, usize, PlantEvent)>,
@@ -201,8 +217,17 @@ impl EmergencyStop for SimEmergencyStop {
 }
 
 impl SimHand {
-    pub fn new(fingers: Vec<FingerPlant>) -> Self {
-        Self { fingers, now_s: 0.0, events: Vec::new(), applied: 0, stopped: Arc::new(AtomicBool::new(false)) }
+    /// A hand of `fingers` at rest, whose time passes by `time` at every read after the first.
+    pub fn new(fingers: Vec<FingerPlant>, time: PlantTime) -> Self {
+        Self {
+            fingers,
+            time,
+            read_once: false,
+            now_s: 0.0,
+            events: Vec::new(),
+            applied: 0,
+            stopped: Arc::new(AtomicBool::new(false)),
+        }
     }
 
     /// Schedules `event` for finger `finger` at plant time `at_s` (set up before the run: this
@@ -266,10 +291,21 @@ impl ValveBank for SimHand {
 }
 
 impl PressureInputs for SimHand {
-    fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
+    /// Advances the plant by the time `time` stands for (none at the first read), applies the
+    /// events due, then senses. In lockstep an event is due within half a period of the read.
+    fn read(&mut self, time: &CycleTime, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
         if gauge_pa.len() != self.fingers.len() {
             return Err(HardwareError::WrongCount { count: gauge_pa.len(), fingers: self.fingers.len() });
         }
+        let (step_s, horizon_s) = match self.time {
+            PlantTime::Lockstep { period_s } => (period_s, 0.5 * period_s),
+            PlantTime::Wall => (time.elapsed_s, 0.0),
+        };
+        if self.read_once {
+            self.advance(step_s);
+        }
+        self.read_once = true;
+        self.apply_due(self.now_s + horizon_s);
         for (finger, out) in self.fingers.iter_mut().zip(gauge_pa) {
             *out = finger.sense();
         }
@@ -284,12 +320,10 @@ impl Backend for SimHand {
 
     /// A simulated hand has nothing to let go: no time passes for it outside the loop.
     fn deactivate(self, _vent: std::time::Duration) {}
+}
 
-    fn elapse(&mut self, elapsed_s: f64) {
-        self.advance(elapsed_s);
-    }
-
-    fn true_angle(&self, finger: usize) -> f64 {
+impl Truth for SimHand {
+    fn true_angle_rad(&self, finger: usize) -> f64 {
         self.finger(finger).angle()
     }
 }
@@ -299,21 +333,31 @@ mod tests {
     use super::*;
     use crate::config::{Config, SIM_CONFIG};
 
-    /// One finger of config/sim.toml at a 400 kPa supply, and a step of 0.5 ms.
+    const PERIOD_S: f64 = 5e-4;
+
+    /// One finger of config/sim.toml at a 400 kPa supply, in lockstep with periods of 0.5 ms.
     fn hand() -> SimHand {
         let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
-        SimHand::new(vec![FingerPlant::new(config.plant_params(&config.fingers[0], 400.0), 7)])
+        let plant = FingerPlant::new(config.plant_params(&config.fingers[0], 400.0), 7);
+        let mut hand = SimHand::new(vec![plant], PlantTime::Lockstep { period_s: PERIOD_S });
+        read(&mut hand, 0.0);
+        hand
     }
 
-    /// Holds `command` for `seconds` in 0.5 ms periods; returns the last reading, Pa.
-    fn hold(hand: &mut SimHand, command: ValveCommand, seconds: f64) -> f64 {
+    fn read(hand: &mut SimHand, elapsed_s: f64) -> f64 {
         let mut reading = [0.0];
-        for _ in 0..(seconds / 5e-4).round() as usize {
-            hand.write(&[command]).unwrap();
-            hand.advance(5e-4);
-            hand.read(&mut reading).unwrap();
-        }
+        hand.read(&CycleTime { now_ns: 0, elapsed_s }, &mut reading).unwrap();
         reading[0]
+    }
+
+    /// Holds `command` for `seconds` in periods; returns the last reading, Pa.
+    fn hold(hand: &mut SimHand, command: ValveCommand, seconds: f64) -> f64 {
+        let mut reading = 0.0;
+        for _ in 0..(seconds / PERIOD_S).round() as usize {
+            hand.write(&[command]).unwrap();
+            reading = read(hand, PERIOD_S);
+        }
+        reading
     }
 
     fn fault(at_s: f64, fault: PlantFault) -> (f64, usize, PlantEvent) {
@@ -374,6 +418,24 @@ mod tests {
         let stuck = hold(&mut hand, ValveCommand::Hold, 0.1);
         assert_eq!(hold(&mut hand, ValveCommand::Fill, 0.1), stuck);
         assert!(hand.finger(0).pressure_pa() > truth + 50e3, "the pressure moved; the reading did not");
+    }
+
+    #[test]
+    fn a_late_read_advances_a_lockstep_plant_by_one_period_and_a_wall_time_one_by_the_time_passed() {
+        let mut lockstep = hand();
+        let mut wall = hand();
+        wall.time = PlantTime::Wall;
+        for hand in [&mut lockstep, &mut wall] {
+            hand.write(&[ValveCommand::Fill]).unwrap();
+            read(hand, 20.0 * PERIOD_S);
+        }
+        assert_eq!(lockstep.now_s(), PERIOD_S, "one period, however late the read");
+        assert_eq!(wall.now_s(), 20.0 * PERIOD_S, "the time the loop measured");
+        // The same pressure after the same plant time, whichever way it passed.
+        let mut step_by_step = hand();
+        hold(&mut step_by_step, ValveCommand::Fill, 20.0 * PERIOD_S);
+        assert!(wall.finger(0).pressure_pa() > 10.0 * lockstep.finger(0).pressure_pa());
+        assert!((wall.finger(0).pressure_pa() / step_by_step.finger(0).pressure_pa() - 1.0).abs() < 1e-3);
     }
 
     #[test]

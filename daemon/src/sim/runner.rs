@@ -6,8 +6,8 @@ use serde::Serialize;
 use crate::config::{Config, ControllerKind, FingerConfig};
 use crate::control::finger_controller::{FingerController, Override};
 use crate::control::valve_learning::LearnedValves;
-use crate::interface::{PressureInputs, ValveBank};
-use crate::sim::plant::{FingerPlant, SimHand};
+use crate::interface::{CycleTime, PressureInputs, ValveBank};
+use crate::sim::plant::{FingerPlant, PlantTime, SimHand};
 use crate::sim::scenario::Scenario;
 use crate::units::{pa_to_kpa, rad_to_deg};
 
@@ -69,7 +69,8 @@ pub struct RunSummary {
 pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -> RunSummary {
     let period = setup.config.period_s();
     let plant_params = setup.config.plant_params(setup.finger, setup.supply_kpa);
-    let mut hand = SimHand::new(vec![FingerPlant::new(plant_params, setup.seed)]);
+    let time = PlantTime::Lockstep { period_s: period };
+    let mut hand = SimHand::new(vec![FingerPlant::new(plant_params, setup.seed)], time);
     let mut controller: FingerController = setup.finger.controller(period, setup.law, setup.supply_kpa);
     for (at_s, event) in scenario.plant_events(plant_params.valves.inlet.conductance) {
         hand.schedule(at_s, 0, event);
@@ -78,11 +79,11 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
     let mut measured = [0.0];
     for k in 0..periods {
         let t = k as f64 * period;
-        hand.apply_due(t + 0.5 * period);
         let setpoint_deg = scenario.angle_deg_at(t);
         controller.set_setpoint(setpoint_deg.to_radians(), t);
         // The simulated backend cannot fail: a wrong channel count is a programming error here.
-        hand.read(&mut measured).expect("one pressure channel per simulated finger");
+        let time = CycleTime { now_ns: (t * 1e9).round() as u64, elapsed_s: period };
+        hand.read(&time, &mut measured).expect("one pressure channel per simulated finger");
         let out = controller.step(measured[0]);
         hand.write(&[out.command]).expect("one valve pair per simulated finger");
         let plant = hand.finger(0);
@@ -111,7 +112,6 @@ pub fn run(setup: &Setup<'_>, scenario: &Scenario, mut sink: impl FnMut(&Row)) -
             leak_ratio: out.diagnosis.leak_ratio,
             faults: out.diagnosis.faults.bits(),
         });
-        hand.advance(period);
     }
     let realiser = controller.realiser();
     RunSummary {

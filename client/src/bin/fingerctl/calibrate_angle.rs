@@ -2,21 +2,18 @@
 //! under a lease that a thread renews), waits for the pressure to settle, takes the angle measured
 //! on the rig (asked for on the terminal, or given with `--angles-deg`), then fits the angle map
 //! with the fit of `fingerd calibrate` and prints the `[finger.calibration]` snippet and its JSON.
-//! The finger is released (to its safe action) at the end, and on any error.
+//! The procedure is `softfinger::calibrate_angle`'s; this drives it over iceoryx2. The finger is
+//! released (to its safe action) at the end, and on any error.
 
 use std::io::{BufRead, Write};
 use std::time::{Duration, Instant};
 
 use softfinger::calibrate;
+use softfinger::calibrate_angle::{AngleCalibration, SETTLE_TIMEOUT_S, Settling};
 use softfinger_client::{ClientError, Hand, LeasedFinger};
 
 /// Lease of the held pressure, ms: a fingerctl that dies lets go within this.
 const LEASE_MS: u32 = 250;
-/// The pressure counts as settled within this of its setpoint (the larger of the two), kPa, %.
-const SETTLED_KPA: f64 = 1.0;
-const SETTLED_FRACTION: f64 = 0.01;
-/// How long a pressure may take to settle before the calibration gives up, s.
-const SETTLE_TIMEOUT_S: f64 = 15.0;
 
 pub fn run(
     hand: &Hand,
@@ -59,61 +56,60 @@ pub fn run(
     let (telemetry, _) = crate::telemetry_and_names(hand)?;
     let held = LeasedFinger::hold_pressure(instance, finger, pressures_kpa[0], priority, LEASE_MS)?;
     let mut stdin = std::io::stdin().lock();
-    let mut points = vec![(0.0, 0.0)];
-    for (i, &pressure_kpa) in pressures_kpa.iter().enumerate() {
+    let mut calibration = AngleCalibration::new(pressures_kpa, settle_s);
+    let mut i = 0;
+    while let Some(pressure_kpa) = calibration.target_kpa() {
         held.set(pressure_kpa);
-        let settled = settle(&telemetry, index, pressure_kpa, settle_s, &held)?;
+        calibration.hold_from(softfinger_client::monotonic_ns());
+        let settled = settle(&telemetry, index, &mut calibration, settle_s, &held)?;
         let angle = match angles_deg {
             Some(angles) => angles[i],
             None => ask(&mut stdin, finger, settled)?,
         };
-        // The pressure the finger held while its angle was taken (the mean of the last 0.2 s of
-        // readings), not the one asked for: they differ by the hold's last pulse.
-        points.push((settled * 1e-3, angle));
+        calibration.measured(angle);
+        i += 1;
     }
     drop(held);
-    let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(|e| ClientError::Input(e.to_string()))?;
+    let (fit, dead_zone_mpa) = calibration.fit().map_err(|e| ClientError::Input(e.to_string()))?;
     println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &format!("{finger} on the rig")));
     println!("{}", calibrate::json(&fit, dead_zone_mpa));
     Ok(())
 }
 
-/// Waits `settle_s`, then until the measured pressure's mean over the last 0.2 s is at the
-/// setpoint; returns it, kPa.
+/// Feeds `calibration` the finger's readings until its pressure has settled; returns it, kPa.
 fn settle(
     telemetry: &crate::TelemetrySubscriber,
     index: usize,
-    target_kpa: f64,
+    calibration: &mut AngleCalibration,
     settle_s: f64,
     held: &LeasedFinger,
 ) -> Result<f64, ClientError> {
-    let start = Instant::now();
-    let mut window: std::collections::VecDeque<(Instant, f64)> = std::collections::VecDeque::new();
+    let target_kpa = calibration.target_kpa().unwrap_or(0.0);
+    // The telemetry's own clock decides; this only ends a wait whose telemetry stopped.
+    let give_up = Instant::now() + Duration::from_secs_f64(settle_s + SETTLE_TIMEOUT_S + 5.0);
     loop {
         if let Some(failure) = held.failure() {
             return Err(failure);
         }
         while let Some(sample) = crate::receive(telemetry)? {
-            if let Some(f) = sample.finger.get(index) {
-                window.push_back((Instant::now(), f.p_meas_kpa));
+            let Some(f) = sample.finger.get(index) else { continue };
+            match calibration.sample(sample.t_ns, f.p_meas_kpa) {
+                Settling::Waiting => {}
+                Settling::Settled { pressure_kpa } => return Ok(pressure_kpa),
+                Settling::TimedOut { mean_kpa } => return Err(timed_out(target_kpa, mean_kpa)),
             }
         }
-        while window.front().is_some_and(|(at, _)| at.elapsed() > Duration::from_millis(200)) {
-            window.pop_front();
-        }
-        let mean = window.iter().map(|(_, p)| p).sum::<f64>() / window.len().max(1) as f64;
-        let close = (mean - target_kpa).abs() <= SETTLED_KPA.max(SETTLED_FRACTION * target_kpa);
-        let waited = start.elapsed().as_secs_f64();
-        if waited >= settle_s && !window.is_empty() && close {
-            return Ok(mean);
-        }
-        if waited > settle_s + SETTLE_TIMEOUT_S {
-            return Err(ClientError::Timeout(format!(
-                "the pressure to settle at {target_kpa} kPa (it reads {mean:.1} kPa): a leak, or a supply below it?"
-            )));
+        if Instant::now() > give_up {
+            return Err(ClientError::Timeout(format!("telemetry while the pressure settles at {target_kpa} kPa")));
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+fn timed_out(target_kpa: f64, mean_kpa: f64) -> ClientError {
+    ClientError::Timeout(format!(
+        "the pressure to settle at {target_kpa} kPa (it reads {mean_kpa:.1} kPa): a leak, or a supply below it?"
+    ))
 }
 
 /// Asks for the angle measured at a pressure until a number comes.

@@ -1,0 +1,210 @@
+//! The daemon's core, without its wire: the arbiter's verdict on each command, handed to the loop;
+//! the leases that end; what the loop's telemetry says of each finger (faults newly latched, modes,
+//! owners); the status. Every call is given its time. The comms thread drives it on iceoryx2 in wall
+//! time; tests drive it in-process, beside the hand loop, on a virtual clock.
+
+use std::sync::Arc;
+
+use softfinger_shared::{
+    FingerStatus, MAX_FINGERS, PROTOCOL_VERSION, REASON_LEN, Setpoint, SetpointReply, Status, Telemetry, event, fault,
+    refusal, text_field,
+};
+
+use crate::daemon::arbiter::{Arbiter, Verdict};
+use crate::daemon::housekeeping::Report;
+use crate::rt::hand_loop::LoopPorts;
+use crate::rt::stall_watch::Heartbeat;
+use crate::rt::thread::LoopStats;
+
+/// Where the core's output goes: the telemetry and events to publish, the lines for the log.
+pub trait Outbox {
+    /// A telemetry sample of the loop, to publish.
+    fn telemetry(&mut self, sample: &Telemetry);
+    /// An event to raise (one of `event`).
+    fn event(&mut self, id: usize);
+    /// Something worth a line in the log.
+    fn report(&mut self, report: Report);
+}
+
+/// What the status reports that does not change while the daemon runs.
+pub struct StatusTemplate {
+    /// The configuration in effect, as TOML (`Config::effective_toml`), served on `config`.
+    pub config_toml: String,
+    pub rate_hz: f64,
+    pub real_time: bool,
+    pub fingers: Vec<FingerStatus>,
+}
+
+/// What the core remembers between ticks: what telemetry last said of each finger, and what it
+/// last reported.
+struct Seen {
+    trips: u64,
+    owners: [u64; MAX_FINGERS],
+    faults: [u32; MAX_FINGERS],
+    modes: [u8; MAX_FINGERS],
+    setpoints_deg: [f64; MAX_FINGERS],
+}
+
+/// The daemon's core for one hand.
+pub struct Core {
+    arbiter: Arbiter,
+    loop_ports: LoopPorts,
+    template: StatusTemplate,
+    /// The loop's heartbeat: its supervisor's stall trips show here before the loop runs again.
+    heartbeat: Arc<Heartbeat>,
+    seen: Seen,
+}
+
+impl Core {
+    pub fn new(arbiter: Arbiter, loop_ports: LoopPorts, template: StatusTemplate, heartbeat: Arc<Heartbeat>) -> Self {
+        let seen = Seen {
+            trips: 0,
+            owners: [0; MAX_FINGERS],
+            faults: [0; MAX_FINGERS],
+            modes: [0; MAX_FINGERS],
+            setpoints_deg: [0.0; MAX_FINGERS],
+        };
+        Self { arbiter, loop_ports, template, heartbeat, seen }
+    }
+
+    /// This run of the daemon's epoch.
+    pub fn epoch(&self) -> u32 {
+        self.arbiter.epoch()
+    }
+
+    pub fn template(&self) -> &StatusTemplate {
+        &self.template
+    }
+
+    /// The verdict on one command taken at `now_ns`, as its reply; an accepted command reaches the
+    /// loop at once, a refusal is reported.
+    pub fn command(&mut self, setpoint: &Setpoint, now_ns: u64, out: &mut impl Outbox) -> SetpointReply {
+        let (verdict, command) = self.arbiter.submit(setpoint, now_ns);
+        if let Some((index, command)) = command {
+            self.loop_ports.commands[index].write(command);
+        }
+        let (accepted, code, reason) = match verdict {
+            Verdict::Accepted => (1, refusal::NONE, String::new()),
+            Verdict::Refused { code, reason } => {
+                out.report(Report::Refused {
+                    finger: setpoint.finger.as_str().to_owned(),
+                    client_id: setpoint.client_id,
+                    reason: reason.clone(),
+                });
+                (0, code, reason)
+            }
+        };
+        reply(setpoint.client_id, setpoint.sequence, setpoint.finger, (accepted, code, &reason), self.epoch())
+    }
+
+    /// The work of one tick at `now_ns`: the leases that ended go to the loop, the loop's telemetry
+    /// is published (a fault event for every fault newly latched), a change of owner is reported.
+    pub fn tick(&mut self, now_ns: u64, out: &mut impl Outbox) {
+        for (index, command) in self.arbiter.expire(now_ns) {
+            self.loop_ports.commands[index].write(command);
+        }
+        self.forward_telemetry(out);
+        self.report_owners(out);
+    }
+
+    /// Publishes the loop's telemetry and raises a fault event for every fault newly latched.
+    fn forward_telemetry(&mut self, out: &mut impl Outbox) {
+        let fingers = self.template.fingers.len();
+        let seen = &mut self.seen;
+        let mut fault_rose = false;
+        let trips = self.heartbeat.trips();
+        if trips != seen.trips {
+            // The loop stalled: every finger is faulted, though no telemetry says so yet.
+            seen.trips = trips;
+            fault_rose = true;
+            for finger_faults in seen.faults.iter_mut().take(fingers) {
+                *finger_faults |= fault::LOOP_STALLED;
+            }
+        }
+        const LATCHING: u32 = fault::LATCHING;
+        while let Some(sample) = self.loop_ports.telemetry.pop() {
+            for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
+                let f = &sample.finger[i];
+                let latched = f.faults & LATCHING;
+                fault_rose |= latched & !seen.faults[i] != 0;
+                if latched != seen.faults[i] & LATCHING {
+                    let finger = self.template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
+                    let flags = if latched == 0 { 0 } else { f.faults };
+                    out.report(Report::Faults { finger, flags });
+                }
+                seen.faults[i] = f.faults;
+                seen.modes[i] = f.mode;
+                seen.setpoints_deg[i] = f.setpoint_deg;
+            }
+            out.telemetry(&sample);
+        }
+        if fault_rose {
+            out.event(event::FAULT);
+        }
+    }
+
+    /// Reports and announces (a status event) every change of a finger's owner.
+    fn report_owners(&mut self, out: &mut impl Outbox) {
+        for (i, base) in self.template.fingers.iter().enumerate() {
+            let owner = self.arbiter.report(i).owner.map_or(0, |o| o.client_id);
+            if owner != self.seen.owners[i] {
+                self.seen.owners[i] = owner;
+                out.report(Report::Owner { finger: base.name.as_str().to_owned(), client_id: owner });
+                out.event(event::STATUS);
+            }
+        }
+    }
+
+    /// The status at `now_ns`, with the loop's statistics.
+    pub fn status(&self, now_ns: u64, loop_stats: &LoopStats) -> Status {
+        let template = &self.template;
+        let mut status = Status {
+            version: PROTOCOL_VERSION,
+            finger_count: template.fingers.len() as u8,
+            real_time: template.real_time.into(),
+            epoch: self.epoch(),
+            rate_hz: template.rate_hz,
+            cycles: loop_stats.cycles,
+            overruns: loop_stats.overruns,
+            max_wake_latency_ns: loop_stats.max_wake_latency_ns,
+            max_execution_ns: loop_stats.max_execution_ns,
+            telemetry_dropped: loop_stats.telemetry_dropped,
+            finger: [template.fingers[0]; MAX_FINGERS],
+        };
+        for (i, base) in template.fingers.iter().enumerate() {
+            let report = self.arbiter.report(i);
+            status.finger[i] = FingerStatus {
+                setpoint_deg: self.seen.setpoints_deg[i],
+                owner_client_id: report.owner.map_or(0, |o| o.client_id),
+                owner_priority: report.owner.map_or(0, |o| o.priority),
+                lease_left_ms: report.owner.map_or(0, |o| o.lease_until_ns.saturating_sub(now_ns) / 1_000_000),
+                setpoints_accepted: report.accepted,
+                setpoints_refused: report.refused,
+                faults: self.seen.faults[i],
+                mode: self.seen.modes[i],
+                ..*base
+            };
+        }
+        status
+    }
+}
+
+/// A reply to the command (`client_id`, `sequence`) for `finger`: (accepted, reason code, reason).
+pub fn reply(
+    client_id: u64,
+    sequence: u64,
+    finger: softfinger_shared::FingerName,
+    (accepted, reason_code, reason): (u8, u8, &str),
+    epoch: u32,
+) -> SetpointReply {
+    SetpointReply {
+        version: PROTOCOL_VERSION,
+        accepted,
+        reason_code,
+        epoch,
+        client_id,
+        sequence,
+        finger,
+        reason: text_field::<REASON_LEN>(reason),
+    }
+}
