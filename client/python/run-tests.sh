@@ -5,14 +5,19 @@
 # `fingerctl record` MCAP file back with PyPI's mcap reader, speaks Foxglove's WebSocket
 # protocol to `fingerctl foxglove` on PyPI's websockets, and reaches the hand through
 # `softfinger-zenoh` from sessions of PyPI's eclipse-zenoh).
-# Usage: client/python/run-tests.sh [pytest arguments]
+# Usage: client/python/run-tests.sh [--zenoh] [pytest arguments]: without --zenoh the Zenoh
+# bridge's tests (tests/test_zenoh.py) are left out and the bridge is not built; with it, they are
+# all that runs (tests/run.sh's python and zenoh stages).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-# The test profile (optimised), as `cargo test` builds them: fingerctl's MCAP recording keeps up
-# with the loop's 5 kHz.
+# The test profile, as `cargo test` builds them (after tests/run.sh's Rust stage, nothing is built).
 cargo build -q --profile test -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl
-# The Zenoh bridge unoptimised: zenoh takes 8 minutes to build optimised here, 2.5 unoptimised.
-cargo build -q -p softfinger-zenoh
+selection=(--ignore=tests/test_zenoh.py)
+if [ "${1:-}" = --zenoh ]; then
+  shift
+  cargo build -q --profile test -p softfinger-zenoh --bin softfinger-zenoh
+  selection=(tests/test_zenoh.py)
+fi
 # openssl makes the certificates of the Zenoh bridge's TLS test.
 command -v openssl >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openssl >/dev/null; }
 venv=target/python-venv
@@ -29,4 +34,4 @@ cd client/python
 # iceoryx2 ships no type stubs: its calls are unchecked, everything of the package is.
 "$OLDPWD/$venv/bin/python" -m mypy --strict --ignore-missing-imports --no-error-summary src examples
 SOFTFINGER_FINGERD="$OLDPWD/target/debug/fingerd" SOFTFINGER_FINGERCTL="$OLDPWD/target/debug/fingerctl" \
-  "$OLDPWD/$venv/bin/python" -m pytest -q -p no:cacheprovider tests "$@"
+  "$OLDPWD/$venv/bin/python" -m pytest -q -p no:cacheprovider "${selection[@]}" "$@"

@@ -1,25 +1,33 @@
-//! `fingerctl calibrate-angle` on a daemon (run in this test process) whose simulated fingers bend
-//! along true angle maps other than their calibration (`[finger.plant]` of two fingers): the test
-//! answers each of the command's prompts with the plant's true angle, as a person with a
-//! protractor would, then runs the fitted calibration on the same plant and checks that the finger
-//! goes where it is told.
+//! Recalibrating fingers whose simulated plants bend along true angle maps other than their
+//! calibration (`[finger.plant]` of two fingers): each prompt for an angle is answered with the
+//! plant's true angle, as a person with a protractor would, then the fitted calibration runs on
+//! the same plant and the finger must go where it is told. In virtual time (the procedure of
+//! `fingerctl calibrate-angle` on `VirtualDaemon`) this is asserted to 0.1°, bit for bit the same on
+//! every run; `fingerctl calibrate-angle` itself, against a live daemon, must give a calibration
+//! good to the live tolerance and prints how good.
 
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+use softfinger::calibrate_angle::{AngleCalibration, SETTLE_TIMEOUT_S, Settling};
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::sim::{batch, scenario::Scenario};
 use softfinger_client::Hand;
+use softfinger_shared::setpoint_kind;
+use softfinger_testkit::{VirtualClient, VirtualDaemon};
 
 /// The true maps of thumb and index: μ1 ±15 %, μ2 ±3, dead zones at both ends of 0.03–0.08 MPa.
 const TRUTHS: [(&str, f64, f64, f64); 2] =
     [("thumb", 1.15 * 1176.96, 1.61 + 3.0, 0.08), ("index", 0.85 * 1176.96, 1.61 - 3.0, 0.03)];
 
-/// How close the recalibrated finger must hold its angle, deg. Under qemu-aarch64 (the tests' arm64
-/// lane) the daemon's loop misses periods and holds the calibration's pressures less exactly:
-/// 0.122° was seen there once on thumb (in 1 of 4 runs), against 0.1 on x86-64.
-const STEADY_ERROR_BOUND_DEG: f64 = if cfg!(target_arch = "aarch64") { 0.25 } else { 0.1 };
+/// How close the finger recalibrated in virtual time must hold its angle, deg.
+const STEADY_ERROR_BOUND_DEG: f64 = 0.1;
+/// The same after a calibration on a live daemon, whose loop may wake late on a busy host.
+const LIVE_TOLERANCE_DEG: f64 = 2.0;
+/// The pressures of the calibration, kPa, and how long each is held before it may count as settled, s.
+const PRESSURES_KPA: [f64; 6] = [60.0, 100.0, 140.0, 180.0, 220.0, 260.0];
+const SETTLE_S: f64 = 0.6;
 
 /// The shipped configuration with the true maps as those fingers' own plants.
 fn with_true_maps() -> String {
@@ -60,10 +68,11 @@ fn connect(instance: &str) -> Hand {
 /// Runs `fingerctl calibrate-angle` on `finger`, answering with its true angle; returns the fit.
 fn calibrate(instance: &str, finger: &str, index: usize) -> (f64, f64, f64) {
     let hand = connect(instance);
+    let pressures = PRESSURES_KPA.map(|p| p.to_string()).join(",");
     let telemetry = hand.telemetry().unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
-        .args(["--instance", instance, "calibrate-angle", finger, "--pressures-kpa", "60,100,140,180,220,260"])
-        .args(["--settle-s", "0.6"])
+        .args(["--instance", instance, "calibrate-angle", finger, "--pressures-kpa", &pressures])
+        .args(["--settle-s", &SETTLE_S.to_string()])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -95,10 +104,51 @@ fn calibrate(instance: &str, finger: &str, index: usize) -> (f64, f64, f64) {
     (json["mu1"].as_f64().unwrap(), json["mu2"].as_f64().unwrap(), json["dead_zone_mpa"].as_f64().unwrap())
 }
 
+/// Runs the procedure of `fingerctl calibrate-angle` on `finger` of a virtual daemon, answering
+/// with its true angle; returns the fit.
+fn calibrate_in_virtual_time(daemon: &mut VirtualDaemon, finger: &str) -> (f64, f64, f64) {
+    let index = daemon.finger(finger);
+    let mut client = VirtualClient::new(1 + index as u64);
+    let mut calibration = AngleCalibration::new(&PRESSURES_KPA, SETTLE_S);
+    while let Some(pressure_kpa) = calibration.target_kpa() {
+        client.command(daemon, finger, setpoint_kind::PRESSURE, pressure_kpa, 1, 0).expect("a pressure to hold");
+        calibration.hold_from(daemon.now_ns());
+        let mut settled = None;
+        daemon.run_until(SETTLE_S + SETTLE_TIMEOUT_S, |s| {
+            settled = match calibration.sample(s.t_ns, s.finger[index].p_meas_kpa) {
+                Settling::Waiting => None,
+                done => Some((done, s.finger[index].theta_true_deg)),
+            };
+            settled.is_some()
+        });
+        match settled {
+            Some((Settling::Settled { .. }, true_angle_deg)) => calibration.measured(true_angle_deg),
+            other => panic!("{finger} at {pressure_kpa} kPa: {other:?}\n{}", daemon.describe()),
+        }
+    }
+    client.command(daemon, finger, setpoint_kind::RELEASE, 0.0, 1, 0).expect("released");
+    let (fit, dead_zone_mpa) = calibration.fit().expect("a calibration");
+    (fit.mu1, fit.mu2, dead_zone_mpa)
+}
+
 #[test]
-fn a_finger_recalibrated_on_the_rig_goes_where_it_is_told() {
+fn a_finger_recalibrated_in_virtual_time_goes_where_it_is_told() {
     let config = Config::parse(&with_true_maps(), "true-maps.toml").unwrap();
-    let instance = format!("cal{}", std::process::id());
+    let mut daemon = VirtualDaemon::new(&config, &[]);
+    let fits: Vec<_> = TRUTHS.iter().map(|(name, ..)| calibrate_in_virtual_time(&mut daemon, name)).collect();
+    for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUTHS.into_iter().zip(fits).enumerate() {
+        let (before, after) = (steady_error(&config, i, None), steady_error(&config, i, Some(fitted)));
+        eprintln!(
+            "virtual time, {name}: true map ({mu1:.1}, {mu2:.2}, {dead_zone}), fitted {fitted:?}; steady error {before:.3}° → {after:.4}°"
+        );
+        assert!(after <= STEADY_ERROR_BOUND_DEG, "{name}: steady error {after}° after recalibration (was {before}°)");
+    }
+}
+
+#[test]
+fn fingerctl_calibrate_angle_recalibrates_a_finger_of_a_live_daemon() {
+    let config = Config::parse(&with_true_maps(), "true-maps.toml").unwrap();
+    let instance = softfinger_testkit::unique_instance("cal");
     let (daemon_instance, daemon_config) = (instance.clone(), config.clone());
     let daemon = std::thread::spawn(move || softfinger::daemon::run::run(&daemon_config, &daemon_instance, &[]));
     let fits: Vec<_> = TRUTHS.iter().enumerate().map(|(i, (name, ..))| calibrate(&instance, name, i)).collect();
@@ -108,8 +158,8 @@ fn a_finger_recalibrated_on_the_rig_goes_where_it_is_told() {
     for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUTHS.into_iter().zip(fits).enumerate() {
         let (before, after) = (steady_error(&config, i, None), steady_error(&config, i, Some(fitted)));
         eprintln!(
-            "{name}: true map ({mu1:.1}, {mu2:.2}, {dead_zone}), fitted {fitted:?}; steady error {before:.3}° → {after:.4}°"
+            "FIGURE live daemon, {name}: true map ({mu1:.1}, {mu2:.2}, {dead_zone}), fitted {fitted:?}; steady error {before:.3}° → {after:.4}°"
         );
-        assert!(after <= STEADY_ERROR_BOUND_DEG, "{name}: steady error {after}° after recalibration (was {before}°)");
+        assert!(after <= LIVE_TOLERANCE_DEG, "{name}: steady error {after}° after recalibration (was {before}°)");
     }
 }

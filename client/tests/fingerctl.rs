@@ -18,7 +18,7 @@ fn text(bytes: &[u8]) -> String {
 
 #[test]
 fn fingerctl_speaks_to_a_running_daemon() {
-    let instance = format!("ctl{}", std::process::id());
+    let instance = softfinger_testkit::unique_instance("ctl");
     let daemon_instance = instance.clone();
     let daemon = std::thread::spawn(move || {
         let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
@@ -56,7 +56,8 @@ fn fingerctl_speaks_to_a_running_daemon() {
     let json: serde_json::Value = serde_json::from_slice(&status.stdout).unwrap();
     assert_eq!(json["fingers"][2]["mode"], "pressure");
 
-    let dir = tempfile_dir();
+    let scratch = softfinger_testkit::scratch();
+    let dir = scratch.path();
     let csv = dir.join("rec.csv");
     let record = fingerctl(&instance, &["record", "--duration-s", "0.5", "--out", csv.to_str().unwrap()]);
     assert!(record.status.success(), "{}", text(&record.stderr));
@@ -110,28 +111,13 @@ fn fingerctl_speaks_to_a_running_daemon() {
     assert_eq!(nobody.status.code(), Some(1));
     assert!(text(&nobody.stderr).contains("no fingerd is running"));
 
-    std::fs::remove_dir_all(&dir).unwrap();
     nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM).unwrap();
     daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");
 }
 
-const DAEMON_INSTANCE: &str = "SOFTFINGER_TEST_DAEMON_INSTANCE";
-
-/// Not a test of its own (hence ignored): `a_streaming_command_stops_when_its_daemon_restarts` runs
-/// this binary again with `DAEMON_INSTANCE` set, and this serves the simulated hand on it until it
-/// is killed.
-#[test]
-#[ignore = "the daemon process of a_streaming_command_stops_when_its_daemon_restarts"]
-fn daemon_process() {
-    let instance = std::env::var(DAEMON_INSTANCE).expect("run by a_streaming_command_stops_when_its_daemon_restarts");
-    let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
-    softfinger::daemon::run::run(&config, &instance, &[]).unwrap();
-}
-
 fn start_daemon(instance: &str) -> std::process::Child {
-    let child = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "daemon_process", "--ignored", "--nocapture"])
-        .env(DAEMON_INSTANCE, instance)
+    let child = softfinger_testkit::example("sim_daemon")
+        .arg(instance)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -156,7 +142,7 @@ fn status_json(instance: &str) -> serde_json::Value {
 
 #[test]
 fn a_streaming_command_stops_when_its_daemon_restarts() {
-    let instance = format!("rst{}", std::process::id());
+    let instance = softfinger_testkit::unique_instance("restart");
     let mut first = start_daemon(&instance);
     let first_epoch = status_json(&instance)["epoch"].as_u64().unwrap();
     let sine = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
@@ -187,10 +173,4 @@ fn a_streaming_command_stops_when_its_daemon_restarts() {
     assert_eq!(index["setpoints_accepted"], 0, "{index}");
     second.kill().unwrap();
     second.wait().unwrap();
-}
-
-fn tempfile_dir() -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("fingerctl-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }

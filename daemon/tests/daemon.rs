@@ -1,74 +1,28 @@
-//! `fingerd run` on the simulated hand, through real iceoryx2 shared memory, each test under an
-//! instance of its own: setpoints reach their angles (one client, three at once), bad setpoints are
-//! refused while the daemon runs on, priorities and leases arbitrate a finger, a SIGKILLed streaming
-//! client's finger vents, a subscriber that never reads costs the others nothing, SIGTERM vents the
-//! hand and exits 0, and a SIGKILLed daemon restarts on its instance. Timeouts here only bound a
-//! test that would otherwise hang; figures come from the benchmarks.
+//! `fingerd run` on the simulated hand, through real iceoryx2 shared memory and in wall time, each
+//! test under an instance of its own: what only processes show. The protocol (refusals with their
+//! codes, replies, events), a setpoint reached (within a loose 2°, its precision is printed:
+//! precision is asserted in virtual time, `virtual_time.rs`), three clients at once, priorities and
+//! leases between processes, a SIGKILLed streaming client's finger vents, a subscriber that never
+//! reads costs the others nothing, SIGTERM vents the hand and exits 0, a SIGKILLed daemon restarts
+//! on its instance, what killed clients leave is removed. Timeouts only bound a test that would
+//! otherwise hang.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
 use softfinger_client::{ClientError, Hand, setpoint_kind};
-use softfinger_shared::{mode, refusal};
+use softfinger_shared::{Telemetry, mode, refusal};
+use softfinger_testkit::{Fingerd, TelemetrySubscriber, example, wait_for, watch};
 
-struct Daemon {
-    child: Child,
-    instance: String,
-}
-
-impl Daemon {
-    fn start(tag: &str) -> Self {
-        Self::start_on(format!("t{}_{tag}", std::process::id()))
-    }
-
-    fn start_on(instance: String) -> Self {
-        Self::start_with(instance, &[])
-    }
-
-    fn start_with(instance: String, args: &[&str]) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_fingerd"))
-            .args(["run", "--instance", &instance])
-            .args(args)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("fingerd starts");
-        Self { child, instance }
-    }
-
-    /// Connects, retrying while the daemon creates its services.
-    fn connect(&self) -> Hand {
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            match Hand::connect(&self.instance) {
-                Ok(hand) => return hand,
-                Err(e) if Instant::now() > deadline => panic!("no daemon on {}: {e}", self.instance),
-                Err(_) => std::thread::sleep(Duration::from_millis(20)),
-            }
-        }
-    }
-
-    fn terminate(&mut self) -> (std::process::ExitStatus, Duration, String) {
-        let started = Instant::now();
-        kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM).unwrap();
-        let status = self.child.wait().unwrap();
-        let mut log = String::new();
-        std::io::Read::read_to_string(self.child.stderr.as_mut().unwrap(), &mut log).unwrap();
-        (status, started.elapsed(), log)
-    }
-}
-
-impl Drop for Daemon {
-    /// A failed test must not leave its daemon running.
-    fn drop(&mut self) {
-        if matches!(self.child.try_wait(), Ok(None)) {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
+const FINGERD: &str = env!("CARGO_BIN_EXE_fingerd");
+/// The fingers of config/sim.toml, the built-in configuration.
+const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
+/// How close a live daemon's finger must come to its setpoint: a loose bound that a wrong wiring
+/// or law misses, whatever the host's load (the precision is `virtual_time.rs`'s).
+const LIVE_TOLERANCE_DEG: f64 = 2.0;
+/// How long a live wait may take before the test fails.
+const PATIENCE: Duration = Duration::from_secs(30);
 
 fn refusal_code(result: Result<(), ClientError>) -> u8 {
     match result {
@@ -77,9 +31,38 @@ fn refusal_code(result: Result<(), ClientError>) -> u8 {
     }
 }
 
+/// Waits on `telemetry` of `daemon` for `samples` samples in a row that satisfy `done`.
+fn hold_until(
+    daemon: &Fingerd,
+    telemetry: &TelemetrySubscriber,
+    samples: u32,
+    what: &str,
+    mut done: impl FnMut(&Telemetry) -> bool,
+) -> Telemetry {
+    wait_for(telemetry, PATIENCE, samples, what, &FINGERS, &|| daemon.log(), &mut done)
+}
+
+/// Whether `finger` tracks within the live tolerance of `angle` (its true angle).
+fn near(sample: &Telemetry, finger: usize, angle: f64) -> bool {
+    let f = &sample.finger[finger];
+    f.mode == mode::TRACKING && (f.theta_true_deg - angle).abs() < LIVE_TOLERANCE_DEG
+}
+
+/// Prints how far `finger` is from `angle` over the next 0.5 s (true angle and estimate).
+fn print_precision(telemetry: &TelemetrySubscriber, what: &str, finger: usize, angle: f64) {
+    let (mut truth, mut estimate, mut n) = (0.0, 0.0, 0u32);
+    watch(telemetry, Duration::from_millis(500), &mut |s| {
+        truth += (s.finger[finger].theta_true_deg - angle).abs();
+        estimate += (s.finger[finger].theta_est_deg - angle).abs();
+        n += 1;
+    });
+    let n = f64::from(n.max(1));
+    eprintln!("FIGURE {what}: mean |true - setpoint| {:.4}°, |estimate - setpoint| {:.4}°", truth / n, estimate / n);
+}
+
 #[test]
 fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
-    let mut daemon = Daemon::start("reach");
+    let mut daemon = Fingerd::start(FINGERD, "reach", &[]);
     let mut hand = daemon.connect();
     let telemetry = hand.telemetry().unwrap();
     let events = hand.events().unwrap();
@@ -96,17 +79,9 @@ fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
     assert_eq!(refusal_code(hand.command("index", setpoint_kind::ANGLE, 95.0, 1, 0)), refusal::OUT_OF_LIMITS);
     assert_eq!(refusal_code(hand.command("pinky", setpoint_kind::ANGLE, 10.0, 1, 0)), refusal::UNKNOWN_FINGER);
 
-    // The finger gets there and holds (the telemetry's estimate; the simulated truth is in the CSV tests).
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let mut held = 0;
-    while held < 500 {
-        assert!(Instant::now() < deadline, "index never held 30°");
-        while let Some(sample) = telemetry.receive().unwrap() {
-            let index = &sample.finger[1];
-            held = if index.mode == mode::TRACKING && (index.theta_est_deg - 30.0).abs() < 0.5 { held + 1 } else { 0 };
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    // The finger gets there and holds.
+    hold_until(&daemon, &telemetry, 500, "index at 30°", |s| near(s, 1, 30.0));
+    print_precision(&telemetry, "live daemon, index at 30°", 1, 30.0);
     let status = hand.status(Duration::from_secs(2)).unwrap();
     assert_eq!(status.finger[1].owner_client_id, hand.client_id());
     assert!(status.finger[1].setpoints_refused >= 3);
@@ -120,47 +95,9 @@ fn a_setpoint_reaches_its_angle_bad_ones_are_refused_and_sigterm_vents() {
     assert!(ids.contains(&softfinger_shared::event::SHUTDOWN), "a shutdown event: {ids:?}");
 }
 
-/// Reads telemetry until `done` holds for `samples` samples in a row.
-fn hold_until(
-    telemetry: &iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        softfinger_shared::Telemetry,
-        (),
-    >,
-    samples: u32,
-    what: &str,
-    done: impl Fn(&softfinger_shared::Telemetry) -> bool,
-) -> softfinger_shared::Telemetry {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let (mut run, mut last) = (0, None);
-    loop {
-        if Instant::now() >= deadline {
-            let faults: Vec<String> = last
-                .iter()
-                .flat_map(|s: &softfinger_shared::Telemetry| s.finger.iter())
-                .map(|f| format!("mode {} {}", f.mode, softfinger_shared::fault::describe(f.faults)))
-                .collect();
-            panic!("never: {what}; the fingers last: {faults:?}");
-        }
-        while let Some(sample) = telemetry.receive().unwrap() {
-            last = Some(*sample);
-            run = if done(&sample) { run + 1 } else { 0 };
-            if run >= samples {
-                return *sample;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-fn near(sample: &softfinger_shared::Telemetry, finger: usize, angle: f64) -> bool {
-    let f = &sample.finger[finger];
-    f.mode == mode::TRACKING && (f.theta_est_deg - angle).abs() < 0.5
-}
-
 #[test]
 fn three_clients_drive_three_fingers_at_once() {
-    let daemon = Daemon::start("three");
+    let daemon = Fingerd::start(FINGERD, "three", &[]);
     let observer = daemon.connect();
     let telemetry = observer.telemetry().unwrap();
     let instance = daemon.instance.clone();
@@ -177,26 +114,23 @@ fn three_clients_drive_three_fingers_at_once() {
     for client in clients {
         client.join().unwrap();
     }
-    hold_until(&telemetry, 200, "thumb 20°, middle 45°, little 60°", |s| {
+    hold_until(&daemon, &telemetry, 200, "thumb 20°, middle 45°, little 60°", |s| {
         near(s, 0, 20.0) && near(s, 2, 45.0) && near(s, 4, 60.0) && s.finger[1].mode == mode::VENTED
     });
 }
 
 #[test]
 fn a_scenario_s_faults_play_on_the_running_daemon() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = softfinger_testkit::scratch();
     let scenario = dir.path().join("faults.toml");
     std::fs::write(&scenario, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k1_stuck_closed\"\n").unwrap();
     // By default the findings latch: index goes to its safe action and a fault event says so.
-    let latched = Daemon::start_with(
-        format!("t{}_scenario_latched", std::process::id()),
-        &["--scenario", scenario.to_str().unwrap(), "--finger", "index"],
-    );
+    let latched = Fingerd::start(FINGERD, "latched", &["--scenario", scenario.to_str().unwrap(), "--finger", "index"]);
     let mut hand = latched.connect();
     let telemetry = hand.telemetry().unwrap();
     let events = hand.events().unwrap();
     hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
-    let sample = hold_until(&telemetry, 50, "index faulted and vented", |s| {
+    let sample = hold_until(&latched, &telemetry, 50, "index faulted and vented", |s| {
         s.finger[1].mode == mode::FAULTED && (s.finger[1].k1, s.finger[1].k2) == (0, 1)
     });
     assert_ne!(sample.finger[1].faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{:?}", sample.finger[1]);
@@ -212,8 +146,9 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     let fingers: String =
         ["thumb", "index", "middle"].iter().map(|f| format!("[[finger]]\nname = \"{f}\"\n")).collect();
     std::fs::write(&config, format!("[finger_defaults.diagnosis]\nlatch = false\n{fingers}")).unwrap();
-    let reported = Daemon::start_with(
-        format!("t{}_scenario", std::process::id()),
+    let reported = Fingerd::start(
+        FINGERD,
+        "reported",
         &["--config", config.to_str().unwrap(), "--scenario", scenario.to_str().unwrap(), "--finger", "index"],
     );
     let mut hand = reported.connect();
@@ -221,7 +156,7 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
     hand.command("middle", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
     // Both, in either order: a loop that often wakes late (under an emulator) finds the fault later.
-    let sample = hold_until(&telemetry, 200, "middle at 30°, index's K1 reported as moving no air", |s| {
+    let sample = hold_until(&reported, &telemetry, 200, "middle at 30°, index's K1 reported as moving no air", |s| {
         near(s, 2, 30.0) && s.finger[1].faults & softfinger_shared::fault::K1_NO_FLOW != 0
     });
     let index = &sample.finger[1];
@@ -241,14 +176,14 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
 
 #[test]
 fn priority_and_lease_arbitrate_one_finger() {
-    let daemon = Daemon::start("arbitrate");
+    let daemon = Fingerd::start(FINGERD, "arbitrate", &[]);
     let mut high = daemon.connect();
     let mut low = daemon.connect();
     let telemetry = high.telemetry().unwrap();
     high.command("ring", setpoint_kind::ANGLE, 40.0, 5, 300).unwrap();
     assert_eq!(refusal_code(low.command("ring", setpoint_kind::ANGLE, 10.0, 2, 0)), refusal::LOWER_PRIORITY);
     // The high-priority client stops renewing: once its lease ends the finger vents and is free.
-    hold_until(&telemetry, 1, "ring vented at the lease's end", |s| {
+    hold_until(&daemon, &telemetry, 1, "ring vented at the lease's end", |s| {
         s.finger[3].mode == mode::VENTED && s.finger[3].faults & softfinger_shared::fault::LEASE_EXPIRED != 0
     });
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -256,70 +191,46 @@ fn priority_and_lease_arbitrate_one_finger() {
         assert!(Instant::now() < deadline, "the lower priority never got the finger: {e}");
         std::thread::sleep(Duration::from_millis(20));
     }
-    hold_until(&telemetry, 200, "ring at the lower priority's 10°", |s| near(s, 3, 10.0));
+    hold_until(&daemon, &telemetry, 200, "ring at the lower priority's 10°", |s| near(s, 3, 10.0));
 }
 
 #[test]
 fn a_killed_streaming_client_lets_its_finger_vent() {
-    let daemon = Daemon::start("killed");
+    let daemon = Fingerd::start(FINGERD, "killed", &[]);
     let hand = daemon.connect();
     let telemetry = hand.telemetry().unwrap();
-    // The streaming client is this test binary again, running `streaming_client_process` below.
-    let mut client = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "streaming_client_process", "--ignored", "--nocapture"])
-        .env(STREAM_INSTANCE, &daemon.instance)
+    let mut client = example("stream_client")
+        .arg(&daemon.instance)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("the client process starts");
-    hold_until(&telemetry, 100, "index tracking the stream", |s| s.finger[1].mode == mode::TRACKING);
+    hold_until(&daemon, &telemetry, 100, "index tracking the stream", |s| s.finger[1].mode == mode::TRACKING);
     let killed = Instant::now();
     client.kill().unwrap();
     client.wait().unwrap();
-    let vented = hold_until(&telemetry, 1, "index vented after the client died", |s| s.finger[1].mode == mode::VENTED);
-    eprintln!("vented {:?} after SIGKILL (lease 250 ms)", killed.elapsed());
+    let vented =
+        hold_until(&daemon, &telemetry, 1, "index vented after the client died", |s| s.finger[1].mode == mode::VENTED);
+    eprintln!("FIGURE vented {:?} after SIGKILL (lease 250 ms)", killed.elapsed());
     assert_ne!(vented.finger[1].faults & softfinger_shared::fault::LEASE_EXPIRED, 0, "it was the lease that ended");
-}
-
-const STREAM_INSTANCE: &str = "SOFTFINGER_TEST_STREAM_INSTANCE";
-
-/// Not a test of its own (hence ignored): `a_killed_streaming_client_lets_its_finger_vent` runs this
-/// binary again with `STREAM_INSTANCE` set, and this streams a sine to `index` under a 250 ms lease
-/// until it is killed.
-#[test]
-#[ignore = "the streaming client process of a_killed_streaming_client_lets_its_finger_vent"]
-fn streaming_client_process() {
-    let instance = std::env::var(STREAM_INSTANCE).expect("run by a_killed_streaming_client_lets_its_finger_vent");
-    let mut hand = Hand::connect(&instance).unwrap();
-    let mut stream = softfinger_client::Stream::start(&mut hand, "index", 30.0, 1, 250).unwrap();
-    let start = Instant::now();
-    loop {
-        let t = start.elapsed().as_secs_f64();
-        stream.send(30.0 + 5.0 * (std::f64::consts::PI * t).sin()).unwrap();
-        std::thread::sleep(Duration::from_millis(2));
-    }
 }
 
 #[test]
 fn a_subscriber_that_never_reads_costs_the_others_nothing() {
-    let daemon = Daemon::start("stalled");
+    let daemon = Fingerd::start(FINGERD, "stalled", &[]);
     let hand = daemon.connect();
     let _stalled = hand.telemetry().unwrap();
     let reader = hand.telemetry().unwrap();
     let mut last = None;
     let mut received = 0u64;
     let mut lost = 0u64;
-    let until = Instant::now() + Duration::from_secs(2);
-    while Instant::now() < until {
-        while let Some(sample) = reader.receive().unwrap() {
-            if let Some(previous) = last {
-                lost += sample.cycle - previous - 1;
-            }
-            last = Some(sample.cycle);
-            received += 1;
+    watch(&reader, Duration::from_secs(2), &mut |sample| {
+        if let Some(previous) = last {
+            lost += sample.cycle - previous - 1;
         }
-        std::thread::sleep(Duration::from_millis(2));
-    }
+        last = Some(sample.cycle);
+        received += 1;
+    });
     eprintln!("received {received} samples, lost {lost}, with a stalled subscriber beside");
     assert!(received > 1000, "only {received} samples in 2 s");
     assert_eq!(lost, 0);
@@ -329,39 +240,29 @@ fn a_subscriber_that_never_reads_costs_the_others_nothing() {
 
 #[test]
 fn a_sigkilled_daemon_restarts_on_its_instance() {
-    let mut first = Daemon::start("restart");
+    let mut first = Fingerd::start(FINGERD, "restart", &[]);
     let instance = first.instance.clone();
     first.connect();
-    first.child.kill().unwrap();
-    first.child.wait().unwrap();
-    let mut second = Daemon::start_on(instance);
+    first.kill();
+    let mut second = Fingerd::start_on(FINGERD, instance, &[]);
     let mut hand = second.connect();
     hand.command("thumb", setpoint_kind::ANGLE, 25.0, 1, 0).expect("the restarted daemon serves");
     let telemetry = hand.telemetry().unwrap();
-    hold_until(&telemetry, 100, "thumb at 25° after the restart", |s| near(s, 0, 25.0));
+    hold_until(&second, &telemetry, 100, "thumb at 25° after the restart", |s| near(s, 0, 25.0));
     let (exit, _, log) = second.terminate();
     assert!(exit.success(), "{log}");
 }
 
 #[test]
 fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
-    use iceoryx2::prelude::*;
-    use softfinger_shared::{FingerName, LegacySetpoint, PROTOCOL_VERSION, Setpoint, SetpointReply, service};
+    use softfinger_shared::{FingerName, LegacySetpoint, PROTOCOL_VERSION, Setpoint};
+    use softfinger_testkit::raw::{LegacyClient, RawCommandClient};
 
-    let daemon = Daemon::start("raw");
+    let daemon = Fingerd::start(FINGERD, "raw", &[]);
     let hand = daemon.connect();
-    let config = softfinger_shared::iceoryx_config(&daemon.instance).unwrap();
-    let node = NodeBuilder::new().config(&config).create::<ipc::Service>().unwrap();
     // A raw request-response client that never notifies `command_ready`: the daemon still answers
     // it, on its interval.
-    let client = node
-        .service_builder(&ServiceName::new(service::COMMAND).unwrap())
-        .request_response::<Setpoint, SetpointReply>()
-        .open()
-        .unwrap()
-        .client_builder()
-        .create()
-        .unwrap();
+    let client = RawCommandClient::open(&daemon.instance);
     let now = softfinger_client::monotonic_ns();
     let base = Setpoint {
         version: PROTOCOL_VERSION,
@@ -386,15 +287,7 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
         (Setpoint { sequence: 5, epoch: hand.epoch().wrapping_add(1), ..base }, refusal::DAEMON_RESTARTED),
     ];
     for (setpoint, expected) in cases {
-        let pending = client.send_copy(setpoint).unwrap();
-        let deadline = Instant::now() + Duration::from_secs(10);
-        let reply = loop {
-            assert!(Instant::now() < deadline, "no reply to {setpoint:?}");
-            if let Some(reply) = pending.receive().unwrap() {
-                break *reply;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        };
+        let reply = client.send(&setpoint);
         assert_eq!((reply.client_id, reply.sequence), (setpoint.client_id, setpoint.sequence));
         assert_eq!(reply.reason_code, expected, "{setpoint:?}: {}", reply.reason_text());
         assert_eq!(reply.epoch, hand.epoch(), "every reply names the daemon's epoch");
@@ -413,22 +306,7 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
     assert!(status.finger[3].setpoints_refused >= 5, "{:?}", status.finger[3]);
 
     // A protocol-1 client, publishing setpoints: each one is refused, with where to go instead.
-    let legacy = node
-        .service_builder(&ServiceName::new(service::SETPOINT).unwrap())
-        .publish_subscribe::<LegacySetpoint>()
-        .open()
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let legacy_replies = node
-        .service_builder(&ServiceName::new(service::SETPOINT_REPLY).unwrap())
-        .publish_subscribe::<SetpointReply>()
-        .open()
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let legacy = LegacyClient::open(&daemon.instance);
     let old = LegacySetpoint {
         version: 1,
         kind: setpoint_kind::ANGLE,
@@ -441,15 +319,7 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
         angle_deg: 20.0,
         pressure_kpa: 0.0,
     };
-    legacy.send_copy(old).unwrap();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let reply = loop {
-        assert!(Instant::now() < deadline, "no reply to a protocol-1 setpoint");
-        if let Some(reply) = legacy_replies.receive().unwrap() {
-            break *reply;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    };
+    let reply = legacy.send(&old);
     assert_eq!((reply.client_id, reply.sequence, reply.accepted), (0xbeef, 7, 0));
     assert_eq!(reply.reason_code, refusal::WRONG_VERSION);
     assert!(reply.reason_text().contains("`command`"), "{}", reply.reason_text());
@@ -457,44 +327,40 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
 
 #[test]
 fn a_leased_handle_keeps_its_finger_while_it_lives_and_releases_it_when_dropped() {
-    let daemon = Daemon::start("leased");
+    let daemon = Fingerd::start(FINGERD, "leased", &[]);
     let hand = daemon.connect();
     let telemetry = hand.telemetry().unwrap();
     // A lease of 250 ms, as the streaming tests use: the renewing thread runs at normal priority
     // beside several SCHED_FIFO daemons on two cores, and 100 ms lapsed about once in five runs.
     let held = softfinger_client::LeasedFinger::hold(&daemon.instance, "middle", 35.0, 1, 250).unwrap();
-    hold_until(&telemetry, 200, "middle at 35°", |s| near(s, 2, 35.0));
+    hold_until(&daemon, &telemetry, 200, "middle at 35°", |s| near(s, 2, 35.0));
     // Four leases long: the handle's thread renews it.
-    let until = Instant::now() + Duration::from_secs(1);
-    while Instant::now() < until {
-        while let Some(sample) = telemetry.receive().unwrap() {
-            assert_eq!(
-                sample.finger[2].mode,
-                mode::TRACKING,
-                "the lease lapsed while the handle lived (faults {:#x})",
-                sample.finger[2].faults
-            );
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    watch(&telemetry, Duration::from_secs(1), &mut |sample| {
+        assert_eq!(
+            sample.finger[2].mode,
+            mode::TRACKING,
+            "the lease lapsed while the handle lived (faults {:#x})",
+            sample.finger[2].faults
+        );
+    });
     held.set(20.0);
-    hold_until(&telemetry, 200, "middle at 20°", |s| near(s, 2, 20.0));
+    hold_until(&daemon, &telemetry, 200, "middle at 20°", |s| near(s, 2, 20.0));
     assert!(held.failure().is_none());
     drop(held);
-    hold_until(&telemetry, 1, "middle released and vented", |s| s.finger[2].mode == mode::VENTED);
+    hold_until(&daemon, &telemetry, 1, "middle released and vented", |s| s.finger[2].mode == mode::VENTED);
 }
 
 #[test]
 fn a_second_daemon_and_a_stopped_one_are_named_for_what_they_are() {
-    let mut first = Daemon::start("twice");
+    let mut first = Fingerd::start(FINGERD, "twice", &[]);
     let instance = first.instance.clone();
     first.connect();
-    let second = Command::new(env!("CARGO_BIN_EXE_fingerd")).args(["run", "--instance", &instance]).output().unwrap();
+    let second = Command::new(FINGERD).args(["run", "--instance", &instance]).output().unwrap();
     assert!(!second.status.success());
     let said = String::from_utf8_lossy(&second.stderr);
     assert!(said.contains(&format!("instance \"{instance}\" already has a running fingerd")), "{said}");
 
-    let pid = Pid::from_raw(first.child.id() as i32);
+    let pid = first.pid();
     kill(pid, Signal::SIGSTOP).unwrap();
     let stopped = Hand::connect(&instance).map(|_| ()).unwrap_err();
     kill(pid, Signal::SIGCONT).unwrap();
@@ -507,22 +373,23 @@ fn a_second_daemon_and_a_stopped_one_are_named_for_what_they_are() {
 
 #[test]
 fn under_systemd_the_daemon_says_ready_and_pings_the_watchdog_while_its_loop_cycles() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = softfinger_testkit::scratch();
     let path = dir.path().join("notify.sock");
     let socket = std::os::unix::net::UnixDatagram::bind(&path).unwrap();
     socket.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    let instance = format!("t{}_notify", std::process::id());
+    let instance = softfinger_testkit::unique_instance("notify");
+    let log_path = dir.path().join("fingerd.log");
     // As systemd does: the watchdog's interval, and the pid it is meant for (the shell's, which
     // exec hands to fingerd).
     let child = Command::new("sh")
-        .args(["-c", "WATCHDOG_PID=$$ exec \"$0\" run --instance \"$1\"", env!("CARGO_BIN_EXE_fingerd"), &instance])
+        .args(["-c", "WATCHDOG_PID=$$ exec \"$0\" run --instance \"$1\"", FINGERD, &instance])
         .env("NOTIFY_SOCKET", &path)
         .env("WATCHDOG_USEC", "200000")
         .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stderr(std::fs::File::create(&log_path).unwrap())
         .spawn()
         .unwrap();
-    let mut daemon = Daemon { child, instance };
+    let mut daemon = Fingerd::adopt(child, instance, &log_path, softfinger_testkit::scratch());
     let mut messages = Vec::new();
     let mut buffer = [0u8; 256];
     while messages.iter().filter(|m: &&String| m.contains("WATCHDOG=1")).count() < 3 {
@@ -562,7 +429,7 @@ fn iceoryx_files(instance: &str) -> usize {
 
 #[test]
 fn the_daemon_removes_what_killed_clients_leave_while_it_runs() {
-    let daemon = Daemon::start("leftovers");
+    let daemon = Fingerd::start(FINGERD, "leftovers", &[]);
     daemon.connect();
     let before = iceoryx_files(&daemon.instance);
     // Six rounds of ten clients (the daemon serves at most 16 status subscribers at once), each
@@ -571,9 +438,8 @@ fn the_daemon_removes_what_killed_clients_leave_while_it_runs() {
     for _ in 0..6 {
         let mut clients: Vec<_> = (0..10)
             .map(|_| {
-                Command::new(std::env::current_exe().unwrap())
-                    .args(["--exact", "connected_client_process", "--ignored", "--nocapture"])
-                    .env(STREAM_INSTANCE, &daemon.instance)
+                example("idle_client")
+                    .arg(&daemon.instance)
                     .stdout(Stdio::piped())
                     .stderr(Stdio::null())
                     .spawn()
@@ -581,11 +447,9 @@ fn the_daemon_removes_what_killed_clients_leave_while_it_runs() {
             })
             .collect();
         for client in &mut clients {
-            // The test harness prints its own lines first, and with one test thread the test's
-            // name on the line the client's word ends.
             let stdout = std::io::BufReader::new(client.stdout.take().unwrap());
-            let mut said = std::io::BufRead::lines(stdout).take(4).map_while(Result::ok);
-            assert!(said.any(|line| line.ends_with("connected")), "a client did not connect");
+            let said = std::io::BufRead::lines(stdout).next().and_then(Result::ok);
+            assert_eq!(said.as_deref(), Some("connected"), "a client did not connect");
         }
         with_clients = with_clients.max(iceoryx_files(&daemon.instance));
         for client in &mut clients {
@@ -604,17 +468,4 @@ fn the_daemon_removes_what_killed_clients_leave_while_it_runs() {
     );
     assert!(with_clients > before + 10, "the clients had files of their own ({with_clients} vs {before})");
     assert!(left <= before + 3, "{left} files left 20 s after 60 clients were killed (daemon alone: {before})");
-}
-
-/// Not a test of its own (hence ignored): a client that connects, says so, and waits to be killed.
-#[test]
-#[ignore = "helper process of the_daemon_removes_what_killed_clients_leave_while_it_runs"]
-fn connected_client_process() {
-    let instance =
-        std::env::var(STREAM_INSTANCE).expect("run by the_daemon_removes_what_killed_clients_leave_while_it_runs");
-    let _hand = Hand::connect(&instance).unwrap();
-    println!("connected");
-    loop {
-        std::thread::sleep(Duration::from_secs(1));
-    }
 }

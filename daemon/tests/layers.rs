@@ -8,7 +8,7 @@ const LAYERS: &[&[&str]] = &[
     &["units", "toml_input", "logging"],
     &["interface"],
     &["model"],
-    &["control", "calibrate"],
+    &["control", "calibrate", "calibrate_angle"],
     &["rt"],
     &["sim::plant", "hw"],
     &["config"],

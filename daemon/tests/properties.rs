@@ -4,10 +4,10 @@
 use proptest::prelude::*;
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::interface::ValveCommand;
-use softfinger::interface::{PressureInputs, ValveBank};
+use softfinger::interface::{CycleTime, PressureInputs, ValveBank};
 use softfinger::model::angle_map::AngleMap;
 use softfinger::model::leak::Leaks;
-use softfinger::sim::plant::{FingerPlant, PlantEvent, SimHand};
+use softfinger::sim::plant::{FingerPlant, PlantEvent, PlantTime, SimHand};
 
 fn config() -> Config {
     Config::parse(SIM_CONFIG, "sim.toml").expect("the built-in configuration is valid")
@@ -51,13 +51,15 @@ proptest! {
         let period = config.period_s();
         let mut controller = finger.controller(period, law, config.supply.pressure_kpa);
         let plant = FingerPlant::new(config.plant_params(finger, config.supply.pressure_kpa), seed);
-        let mut hand = SimHand::new(vec![plant]);
+        let mut hand = SimHand::new(vec![plant], PlantTime::Lockstep { period_s: period });
         let mut measured = [0.0];
         let mut k = 0;
         for &(angle_deg, periods) in &setpoints {
             controller.set_setpoint(angle_deg.to_radians(), hand.now_s());
             for _ in 0..periods {
-                hand.read(&mut measured).unwrap();
+                hand.read(&CycleTime { now_ns: 0, elapsed_s: period }, &mut measured).unwrap();
+                let (k1, k2) = hand.finger(0).valves_open();
+                prop_assert!(!(k1 && k2), "K1 and K2 open together at t = {}", hand.now_s());
                 let reading = match readings[k % readings.len()] {
                     Reading::Plant => measured[0],
                     Reading::Value(v) => v,
@@ -68,9 +70,6 @@ proptest! {
                     prop_assert_ne!(out.command, ValveCommand::Fill, "reading {} opened K1", reading);
                 }
                 hand.write(&[out.command]).unwrap();
-                hand.advance(period);
-                let (k1, k2) = hand.finger(0).valves_open();
-                prop_assert!(!(k1 && k2), "K1 and K2 open together at t = {}", hand.now_s());
             }
         }
     }
@@ -88,7 +87,7 @@ proptest! {
         let finger = &config.fingers[0];
         let mut plant = FingerPlant::new(config.plant_params(finger, supply_kpa), seed);
         plant.suffer(PlantEvent::Leak(Leaks { orifice_conductance: orifice_ratio * 1e-10, mass_flow: leak_flow }));
-        let mut hand = SimHand::new(vec![plant]);
+        let mut hand = SimHand::new(vec![plant], PlantTime::Lockstep { period_s: 2e-4 });
         for &(command, periods) in &commands {
             let command = [ValveCommand::Hold, ValveCommand::Fill, ValveCommand::Vent][command as usize];
             hand.write(&[command]).unwrap();

@@ -8,11 +8,14 @@ use std::time::Duration;
 
 use softfinger::config::{Config, SIM_CONFIG};
 use softfinger::daemon::supervisor::Supervisor;
-use softfinger::interface::{Backend, EmergencyStop, HardwareError, PressureInputs, ValveBank, ValveCommand};
+use softfinger::interface::{
+    Backend, CycleTime, EmergencyStop, HardwareError, PressureInputs, ValveBank, ValveCommand,
+};
 use softfinger::rt::clock::MonotonicClock;
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, Target};
 use softfinger::rt::thread::{loop_channels, run_loop};
-use softfinger::sim::plant::SimHand;
+use softfinger::rt::truth::Truth;
+use softfinger::sim::plant::{PlantTime, SimHand};
 use softfinger_shared::{fault, mode};
 
 /// The simulated hand, whose sensor read blocks while `stuck` is raised.
@@ -42,11 +45,11 @@ impl ValveBank for StallingHand {
 }
 
 impl PressureInputs for StallingHand {
-    fn read(&mut self, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
+    fn read(&mut self, time: &CycleTime, gauge_pa: &mut [f64]) -> Result<(), HardwareError> {
         while self.stuck.load(Ordering::SeqCst) {
             std::thread::sleep(Duration::from_millis(1));
         }
-        self.hand.read(gauge_pa)
+        self.hand.read(time, gauge_pa)
     }
 }
 
@@ -58,11 +61,9 @@ impl Backend for StallingHand {
     fn deactivate(self, vent: Duration) {
         self.hand.deactivate(vent);
     }
-
-    fn elapse(&mut self, elapsed_s: f64) {
-        self.hand.advance(elapsed_s);
-    }
 }
+
+impl Truth for StallingHand {}
 
 #[test]
 fn a_stalled_loop_is_stopped_by_the_supervisor_and_faults_every_finger() {
@@ -78,7 +79,8 @@ fn a_stalled_loop_is_stopped_by_the_supervisor_and_faults_every_finger() {
         })
         .collect();
     let stuck = Arc::new(AtomicBool::new(false));
-    let backend = StallingHand { hand: config.sim_hand(1), stuck: Arc::clone(&stuck) };
+    // In wall time: the plant runs on while the loop is stuck, as a finger would.
+    let backend = StallingHand { hand: config.sim_hand_in(1, PlantTime::Wall), stuck: Arc::clone(&stuck) };
     let (hand, mut ports) = HandLoop::new(fingers, backend, 1, 1 << 16);
     let heartbeat = hand.heartbeat();
     let while_stuck = Arc::new(AtomicBool::new(false));

@@ -1,16 +1,14 @@
 #!/usr/bin/env bash
-# The workspace's tests on emulated arm64, the Raspberry Pi's architecture (README "Release"):
+# What can differ by architecture, on emulated arm64 (the Raspberry Pi's; README "Release"):
 # - installs the cross toolchain and qemu-user (Debian packages, the rustup target), and registers
 #   qemu-aarch64 with binfmt_misc so that the processes the tests spawn (fingerd) run too;
-# - builds the tests for aarch64-unknown-linux-gnu and runs them under qemu-aarch64 (the cargo
-#   runner of .cargo/config.toml): the unit tests, the daemon over real shared memory, the
-#   no-allocation test, fingerctl, the control targets;
+# - builds the arm64 binaries of every arm64 lane (tests/arm64/build.sh);
+# - runs under qemu-aarch64 the daemon's tests in virtual time (the same bounds as on x86-64), over
+#   real shared memory with SCHED_FIFO (protocol and liveness) and without allocation;
 # - runs the simulator's scenarios (step, sine, leak; seeds 1–3) on arm64 and on x86-64 and compares
 #   their CSVs byte for byte: every figure of every period is bit-identical, or this fails.
-# Not run here: the simulator sweeps of softfinger-tests' robustness and commissioning tests (4.6
-# minutes under the emulator; ignored on aarch64, and the byte comparison covers the simulator), the
-# Zenoh bridge (zenoh's build for arm64), the Python client and the soak. The kernel-device tests
-# on an arm64 kernel are tests/kernel/run.sh --arch arm64.
+# The rest of the suite is architecture-independent logic over that bit-identical simulator and
+# runs on x86-64 only; the drivers' ioctls on an arm64 kernel are tests/kernel/run.sh --arch arm64.
 # Run as root. Last line: `N passed, M failed`.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -27,19 +25,16 @@ step() { # step NAME COMMAND...
     echo "FAIL  $1 ($((SECONDS - start)) s)"; failed=$((failed + 1))
   fi
 }
-# The same packages as the x86-64 run: one feature resolution, so the later builds for arm64 (the
-# simulator below, the kernel tests of tests/kernel/run.sh --arch arm64) reuse these artifacts.
-tests=(--workspace --all-targets --exclude softfinger-zenoh)
-step "arm64 build of the tests" cargo test --target "$target" "${tests[@]}" --no-run
+step "arm64 build" tests/arm64/build.sh
 # One test at a time: under the emulator one fingerd's SCHED_FIFO loop and comms thread take about
-# 1.3 of the two cores, so two daemons at once starve the tests' own clients (a lease lapsed, a
-# setpoint aged past 1 s before the daemon took it). (An environment variable: the benchmarks'
-# binaries take no --test-threads.)
-step "arm64 tests under qemu-aarch64" env RUST_TEST_THREADS=1 cargo test --target "$target" "${tests[@]}"
+# 1.3 of the two cores, so two daemons at once starve the tests' own clients.
+binary() { awk -v name="$1" '$1 == name { print $2 }' "target/$target/test-binaries.txt"; }
+for test in virtual_time daemon no_alloc; do
+  step "arm64 $test under qemu-aarch64" "$(binary "$test")" -q --test-threads=1
+done
 
-# The simulator on both architectures, the same binaries' profile (test: optimised).
+# The simulator on both architectures, the same profile's binaries (test: the daemon optimised).
 cargo build -q --profile test -p softfinger-daemon --bin fingerd
-cargo build -q --profile test -p softfinger-daemon --bin fingerd --target "$target"
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 same() { # same SCENARIO SEED

@@ -156,20 +156,26 @@ if [ ! -f "$SSIM/spi-adc-sim.ko" ] || ! cmp -s "$HERE/spi-adc-sim/spi-adc-sim.c"
 fi
 
 # --- The programs (the test profile, as `cargo test` builds them) -----------------------------
+# fingerd, the kernel tests and their helper programs (the plant of the closed loop, a holder of
+# lines to kill, the I/O figures), each built in the selection its architecture's other lanes use,
+# so that nothing is built twice: on x86-64 that of tests/run.sh, on arm64 tests/arm64/build.sh's.
 step "cargo build"
 cd "$ROOT" || fail "no $ROOT"
-TARGET=()
-FINGERD=$ROOT/target/debug/fingerd
+HELPERS=(kernel-plant kernel-lines-held kernel-io-figures)
 if [ "$ARCH" = arm64 ]; then
   rustup target list --installed | grep -qx aarch64-unknown-linux-gnu || rustup target add aarch64-unknown-linux-gnu \
     || fail "could not add the rustup target aarch64-unknown-linux-gnu"
-  TARGET=(--target aarch64-unknown-linux-gnu)
+  tests/arm64/build.sh || fail "building the arm64 binaries"
   FINGERD=$ROOT/target/aarch64-unknown-linux-gnu/debug/fingerd
+  TESTS=$(awk '$1 == "kernel" { print $2 }' target/aarch64-unknown-linux-gnu/test-binaries.txt)
+else
+  FINGERD=$ROOT/target/debug/fingerd
+  TESTS=$(cargo test --no-run --workspace --all-targets --exclude softfinger-zenoh \
+    --features softfinger-tests/kernel-devices --message-format=json \
+    | grep -o '"executable":"[^"]*/kernel-[0-9a-f]*"' | tail -1 | cut -d'"' -f4)
 fi
-cargo build -q --profile test "${TARGET[@]}" -p softfinger-daemon --bin fingerd || fail "building fingerd"
-TESTS=$(cargo test -q --no-run "${TARGET[@]}" -p softfinger-tests --features kernel-devices --test kernel --message-format=json \
-  | grep -o '"executable":"[^"]*"' | tail -1 | cut -d'"' -f4)
 [ -x "$TESTS" ] || fail "building the kernel tests"
+[ -x "$FINGERD" ] || fail "building fingerd"
 
 # --- The initramfs ----------------------------------------------------------------------------
 step "initramfs"
@@ -178,14 +184,15 @@ rm -rf "$RAMFS" && mkdir -p "$RAMFS"/{bin,dev,proc,sys,tmp,etc,lib/modules}
 cp "$BUSYBOX" "$RAMFS/bin/busybox"
 cp "$FINGERD" "$RAMFS/bin/fingerd"
 cp "$TESTS" "$RAMFS/bin/kernel-tests"
+for helper in "${HELPERS[@]}"; do cp "$(dirname "$FINGERD")/$helper" "$RAMFS/bin/"; done
 # The programs' shared libraries and loader, at the paths they are linked against.
 if [ "$ARCH" = arm64 ]; then
   # From the cross libc, into /lib (the loader's default path and the interpreter's directory).
-  for lib in ld-linux-aarch64.so.1 $(aarch64-linux-gnu-readelf -d "$FINGERD" "$TESTS" | sed -n 's/.*(NEEDED).*\[\(.*\)\]/\1/p' | sort -u); do
+  for lib in ld-linux-aarch64.so.1 $(aarch64-linux-gnu-readelf -d "$FINGERD" "$TESTS" "${HELPERS[@]/#/$RAMFS/bin/}" | sed -n 's/.*(NEEDED).*\[\(.*\)\]/\1/p' | sort -u); do
     cp -L "/usr/aarch64-linux-gnu/lib/$lib" "$RAMFS/lib/" || fail "no arm64 $lib in /usr/aarch64-linux-gnu/lib"
   done
 else
-  for lib in $( (ldd "$FINGERD"; ldd "$TESTS") | grep -o '/[^ ]*' | sort -u); do
+  for lib in $( (ldd "$FINGERD"; ldd "$TESTS"; for h in "${HELPERS[@]}"; do ldd "$RAMFS/bin/$h"; done) | grep -o '/[^ ]*' | sort -u); do
     mkdir -p "$RAMFS$(dirname "$lib")" && cp -L "$lib" "$RAMFS$lib"
   done
 fi
@@ -196,7 +203,8 @@ for m in "$MODULES/kernel/fs/configfs/configfs.ko" "$MODULES/kernel/drivers/i2c/
   else fail "no module $m"; fi
 done
 TEST_ARGS="--test-threads=1 --nocapture ${SOFTFINGER_KERNEL_FILTER:-}"
-[ "$FIGURES" = 1 ] && TEST_ARGS="$TEST_ARGS --include-ignored --skip lines_held_until_killed --skip closed_loop_plant_process"
+FIGURES_RUN=
+[ "$FIGURES" = 1 ] && FIGURES_RUN="/bin/kernel-io-figures >> /tmp/tests.log 2>&1 || status=1"
 cat >"$RAMFS/init" <<EOF
 #!/bin/busybox sh
 /bin/busybox --install -s /bin
@@ -217,6 +225,7 @@ echo 1 > \$G/live
 cd /tmp
 SOFTFINGER_FINGERD=/bin/fingerd /bin/kernel-tests $TEST_ARGS > /tmp/tests.log 2>&1
 status=\$?
+$FIGURES_RUN
 echo "=== guest: Linux \$(uname -r) on \$(uname -m)"
 echo "=== kernel tests begin"
 cat /tmp/tests.log

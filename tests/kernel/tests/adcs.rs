@@ -18,19 +18,16 @@ use softfinger::interface::PressureInputs;
 use softfinger::rt::hand_loop::{FingerCommand, HandLoop, LoopFinger, Target};
 use softfinger_shared::{LoopTiming, fault, mode};
 
-use crate::allocations::allocations;
-use crate::devices::{I2C_ADDRESS, I2C_BUS, I2cStub, SPI_DEVICE, SpiAdcSim, ads1115_register, mcp_code, sim_lines};
+use softfinger_tests::kernel::devices::{
+    I2C_ADDRESS, I2C_BUS, I2cStub, SPI_DEVICE, SpiAdcSim, ads1115_register, mcp_code, sim_lines,
+};
+use softfinger_tests::kernel::{KERNEL_HAND, adc_volts};
 
-pub const KERNEL_HAND: &str = include_str!("../kernel-hand.toml");
+use crate::allocations::allocations;
 
 /// The sensors of kernel-hand.toml: 0.5–4.5 V over 1 MPa through a 0.667 divider.
 const TRANSFER: Transfer =
     Transfer { volts_at_zero: 0.5, volts_at_full: 4.5, range_pa: 1e6, divider: 0.667, tolerance_v: 0.2 };
-
-/// ADC volts for a gauge pressure on those sensors.
-pub fn adc_volts(pressure_pa: f64) -> f64 {
-    (0.5 + 4.0 * pressure_pa / 1e6) * 0.667
-}
 
 fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -106,7 +103,7 @@ fn sampled(adc: Box<dyn AdcDevice>, sample_hz: f64) -> (Sampler, SampledPressure
 fn read_until(inputs: &mut SampledPressures, what: &str, mut done: impl FnMut(f64, u32) -> bool) {
     let mut p = [0.0];
     wait_for(what, || {
-        inputs.read(&mut p).unwrap();
+        inputs.read(&softfinger::interface::CycleTime { now_ns: 0, elapsed_s: 0.0 }, &mut p).unwrap();
         done(p[0], inputs.faults(0).bits())
     });
 }

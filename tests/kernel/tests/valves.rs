@@ -11,23 +11,8 @@ use softfinger::hw::gpio_valves::{FingerValveLines, GpioValveBank, LineId, relea
 use softfinger::interface::ValveCommand;
 use softfinger::interface::{EmergencyStop, ValveBank};
 
-use crate::devices::{GPIO_CHIP, SimLine, helper_process, sim_lines};
-
-const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
-
-/// Five fingers on lines 0–9: finger i's K1 on 2i, K2 on 2i + 1.
-fn five_fingers() -> Vec<FingerValveLines> {
-    FINGERS
-        .iter()
-        .enumerate()
-        .map(|(i, name)| FingerValveLines {
-            finger: (*name).into(),
-            chip: GPIO_CHIP.into(),
-            k1: LineId::Offset(2 * i as u32),
-            k2: LineId::Offset(2 * i as u32 + 1),
-        })
-        .collect()
-}
+use softfinger_tests::kernel::devices::{GPIO_CHIP, SimLine, sim_lines};
+use softfinger_tests::kernel::{five_fingers, helper};
 
 fn values(lines: &[SimLine]) -> Vec<u8> {
     lines.iter().map(SimLine::value).collect()
@@ -182,22 +167,11 @@ fn a_panic_in_the_loop_thread_leaves_the_shutdown_values() {
     release_held_lines();
 }
 
-/// Not a test of its own (hence ignored): `sigkill_releases_the_lines` runs this in a child process
-/// that opens every K1 and waits to be killed.
-#[test]
-#[ignore = "helper process of sigkill_releases_the_lines"]
-fn lines_held_until_killed() {
-    let mut bank = GpioValveBank::open(&five_fingers(), ValveCommand::Vent, "kernel-test").unwrap();
-    bank.write(&[ValveCommand::Fill; 5]).unwrap();
-    println!("ready");
-    std::thread::sleep(Duration::from_secs(60));
-}
-
 #[test]
 fn sigkill_releases_the_lines() {
     release_held_lines();
     let lines = sim_lines(10);
-    let mut child = helper_process("valves::lines_held_until_killed").stderr(Stdio::null()).spawn().unwrap();
+    let mut child = helper("kernel-lines-held").stderr(Stdio::null()).spawn().unwrap();
     let mut out = BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
     while !line.contains("ready") {

@@ -101,12 +101,3 @@ pub fn ads1115_register(volts: f64) -> u16 {
 pub fn mcp_code(volts: f64) -> u16 {
     (volts / 3.3 * 4096.0).round().clamp(0.0, 4095.0) as u16
 }
-
-/// This test binary running only the ignored helper `test` (a process of its own), its stdout piped.
-pub fn helper_process(test: &str) -> std::process::Command {
-    let mut command = std::process::Command::new(std::env::current_exe().expect("the test binary"));
-    command
-        .args(["--exact", test, "--ignored", "--nocapture", "--test-threads=1"])
-        .stdout(std::process::Stdio::piped());
-    command
-}
