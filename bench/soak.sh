@@ -7,7 +7,7 @@
 # Every SOAK_SAMPLE_S (30; a twelfth of a run under 6 min) it samples the daemon's RSS (and its heap and
 # shared-memory parts), fds, threads, the instance's iceoryx2 files,
 # and from the status its overruns, dropped telemetry and refusals, into bench/out/soak.csv, then
-# plots bench/out/soak.png and checks the targets, comparing the last sample (11 s after the churn's last
+# plots bench/out/soak.png (runs of 10 minutes or more, or SOAK_PLOT=1) and checks the targets, comparing the last sample (11 s after the churn's last
 # clients are gone) with the first (before the churn): fds and threads within 2 of it, iceoryx2 files
 # within 5, RSS within 5 % of the highest sample in the churn's first half (the heap's high-water
 # mark; glibc trims the heap and takes it back as clients come and go); 0 telemetry lost by
@@ -23,12 +23,21 @@ profile=${SOAK_PROFILE:-release}
 out=bench/out
 mkdir -p "$out"
 : > "$out/soak-clients.log"
-cargo build -q --profile "$profile" -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl \
-  --example soak_subscribers
+if [ "$profile" = test ]; then
+  # As the Rust tests build them (after tests/run.sh's Rust stage, nothing is built).
+  tests/cargo-test.sh -q --no-run
+else
+  cargo build -q --profile "$profile" -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl \
+    --example soak_subscribers
+fi
 bin=target/$([ "$profile" = release ] && echo release || echo debug)
 venv=target/python-venv
-[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/python" -m pip install -q --disable-pip-version-check matplotlib
+# The plot is drawn for runs of ten minutes or more (or SOAK_PLOT=1): the checks need none.
+plot=${SOAK_PLOT:-$((duration >= 600 ? 1 : 0))}
+if [ "$plot" != 0 ]; then
+  [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check matplotlib
+fi
 
 instance="soak$$"
 ctl=("$bin/fingerctl" --instance "$instance")
@@ -116,7 +125,7 @@ daemon_code=0
 wait $daemon || daemon_code=$?
 trap - EXIT
 
-"$venv/bin/python" bench/plot_soak.py "$out/soak.csv" "$exits" "$out/soak.png"
+[ "$plot" = 0 ] || "$venv/bin/python" bench/plot_soak.py "$out/soak.csv" "$exits" "$out/soak.png"
 python3 - "$out/soak.csv" "$exits" "$out/soak-subscribers.txt" "$daemon_code" <<'PY'
 import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))

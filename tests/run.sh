@@ -35,7 +35,9 @@ begun=$SECONDS
 for s in "${stages[@]}"; do
   case "$s" in
     # One build of the test profile for everything: the Python stage and the soak use its binaries.
-    rust) stage "rust: cargo test" cargo test --workspace --all-targets --exclude softfinger-zenoh ;;
+    # The default targets (examples built as programs: some tests run them), then the benchmarks
+    # once each, in the one selection of tests/cargo-test.sh.
+    rust) stage "rust: cargo test" sh -c "tests/cargo-test.sh && tests/cargo-test.sh --benches" ;;
     python) stage "python: the Python client against fingerd" client/python/run-tests.sh ;;
     soak) stage "soak: one minute of client churn" env SOAK_PROFILE=test bench/soak.sh 60 ;;
     zenoh)

@@ -10,8 +10,8 @@
 # all that runs (tests/run.sh's python and zenoh stages).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-# The test profile, as `cargo test` builds them (after tests/run.sh's Rust stage, nothing is built).
-cargo build -q --profile test -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl
+# fingerd and fingerctl as the Rust tests build them (after tests/run.sh's Rust stage, nothing is built).
+tests/cargo-test.sh -q --no-run
 selection=(--ignore=tests/test_zenoh.py)
 if [ "${1:-}" = --zenoh ]; then
   shift

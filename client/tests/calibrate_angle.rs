@@ -15,7 +15,7 @@ use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::sim::{batch, scenario::Scenario};
 use softfinger_client::Hand;
 use softfinger_shared::setpoint_kind;
-use softfinger_testkit::{VirtualClient, VirtualDaemon};
+use softfinger_testkit::{LIVE_TOLERANCE_DEG, VirtualClient, VirtualDaemon};
 
 /// The true maps of thumb and index: μ1 ±15 %, μ2 ±3, dead zones at both ends of 0.03–0.08 MPa.
 const TRUTHS: [(&str, f64, f64, f64); 2] =
@@ -23,8 +23,6 @@ const TRUTHS: [(&str, f64, f64, f64); 2] =
 
 /// How close the finger recalibrated in virtual time must hold its angle, deg.
 const STEADY_ERROR_BOUND_DEG: f64 = 0.1;
-/// The same after a calibration on a live daemon, whose loop may wake late on a busy host.
-const LIVE_TOLERANCE_DEG: f64 = 2.0;
 /// The pressures of the calibration, kPa, and how long each is held before it may count as settled, s.
 const PRESSURES_KPA: [f64; 6] = [60.0, 100.0, 140.0, 180.0, 220.0, 260.0];
 const SETTLE_S: f64 = 0.6;

@@ -13,14 +13,11 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{Signal, kill};
 use softfinger_client::{ClientError, Hand, setpoint_kind};
 use softfinger_shared::{Telemetry, mode, refusal};
-use softfinger_testkit::{Fingerd, TelemetrySubscriber, example, wait_for, watch};
+use softfinger_testkit::{Fingerd, LIVE_TOLERANCE_DEG, TelemetrySubscriber, example, wait_for, watch};
 
 const FINGERD: &str = env!("CARGO_BIN_EXE_fingerd");
 /// The fingers of config/sim.toml, the built-in configuration.
 const FINGERS: [&str; 5] = ["thumb", "index", "middle", "ring", "little"];
-/// How close a live daemon's finger must come to its setpoint: a loose bound that a wrong wiring
-/// or law misses, whatever the host's load (the precision is `virtual_time.rs`'s).
-const LIVE_TOLERANCE_DEG: f64 = 2.0;
 /// How long a live wait may take before the test fails.
 const PATIENCE: Duration = Duration::from_secs(30);
 

@@ -170,8 +170,7 @@ if [ "$ARCH" = arm64 ]; then
   TESTS=$(awk '$1 == "kernel" { print $2 }' target/aarch64-unknown-linux-gnu/test-binaries.txt)
 else
   FINGERD=$ROOT/target/debug/fingerd
-  TESTS=$(cargo test --no-run --workspace --all-targets --exclude softfinger-zenoh \
-    --features softfinger-tests/kernel-devices --message-format=json \
+  TESTS=$(tests/cargo-test.sh --no-run --features softfinger-tests/kernel-devices --message-format=json \
     | grep -o '"executable":"[^"]*/kernel-[0-9a-f]*"' | tail -1 | cut -d'"' -f4)
 fi
 [ -x "$TESTS" ] || fail "building the kernel tests"

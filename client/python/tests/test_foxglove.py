@@ -15,7 +15,7 @@ from typing import Any, Iterator
 import pytest
 import websockets
 
-from test_client import REPO, Daemon, daemon, eventually  # noqa: F401  (the fixture)
+from test_client import LIVE_TOLERANCE_DEG, REPO, Daemon, daemon, eventually  # noqa: F401  (the fixture)
 from test_mcap import FINGERCTL
 
 
@@ -121,6 +121,6 @@ def test_foxglove_sees_every_finger_at_its_rate_and_commands_only_when_allowed(
     assert eventually(lambda: hand.status().fingers[i].owner_priority == 2, 3.0), "through the arbitration"
     deadline = time.monotonic() + 10
     for sample in hand.telemetry(timeout_s=1.0):
-        if abs(sample.finger[i].theta_true_deg - 30.0) < 0.5 or time.monotonic() > deadline:
+        if abs(sample.finger[i].theta_true_deg - 30.0) < LIVE_TOLERANCE_DEG or time.monotonic() > deadline:
             break
-    assert abs(sample.finger[i].theta_true_deg - 30.0) < 0.5, "the published setpoint reached its angle"
+    assert abs(sample.finger[i].theta_true_deg - 30.0) < LIVE_TOLERANCE_DEG, "the published setpoint reached its angle"

@@ -22,7 +22,7 @@ import zenoh
 
 import softfinger
 from softfinger import Mode
-from test_client import REPO, Daemon, daemon, wait_for  # noqa: F401  (the fixture)
+from test_client import LIVE_TOLERANCE_DEG, REPO, Daemon, daemon, wait_for  # noqa: F401  (the fixture)
 
 BRIDGE = Path(os.environ.get("SOFTFINGER_ZENOH", REPO / "target" / "debug" / "softfinger-zenoh"))
 EXAMPLE = REPO / "client" / "python" / "examples" / "zenoh_remote.py"
@@ -114,7 +114,7 @@ def test_a_remote_setpoint_reaches_its_angle(daemon: Daemon, bridges: list[Bridg
         telemetry = Collector(s, f"softfinger/{daemon.instance}/telemetry/index")
         stream(s, daemon.instance, {"client": "planner-1", "angle_deg": 30.0, "lease_ms": 300}, 3.0)
         last = telemetry.snapshot()[-1]
-    assert abs(last["theta_est_deg"] - 30.0) < 0.5, last
+    assert abs(last["theta_est_deg"] - 30.0) < LIVE_TOLERANCE_DEG, last
     assert abs(last["setpoint_deg"] - 30.0) < 1e-9 and last["mode_name"] == "tracking", last
     index = hand.index("index")
     assert hand.status().fingers[index].owner_client_id != 0, "a client of the daemon holds it"
@@ -272,7 +272,7 @@ def test_over_mutual_tls_only_an_allowed_certificate_commands(daemon: Daemon, tm
                 outcome[name] = telemetry.snapshot()
         assert len(outcome["stranger"]) > 50, "the stranger reads over TLS"
         assert outcome["stranger"][-1]["setpoint_deg"] is None or outcome["stranger"][-1]["setpoint_deg"] != 25.0
-        assert abs(outcome["planner"][-1]["theta_est_deg"] - 25.0) < 0.5, outcome["planner"][-1]
+        assert abs(outcome["planner"][-1]["theta_est_deg"] - 25.0) < LIVE_TOLERANCE_DEG, outcome["planner"][-1]
     finally:
         bridge.terminate()
         bridge.wait(timeout=10)
@@ -310,4 +310,4 @@ def test_as_ros2_strings_a_ros2_reader_decodes_the_messages(
             time.sleep(0.02)
     status = json.loads(store.deserialize_cdr(received[-1], "std_msgs/msg/String").data)
     assert status["rate_hz"] > 0 and len(received) >= 15
-    assert abs(telemetry[-1]["theta_est_deg"] - 20.0) < 0.5, telemetry[-1]
+    assert abs(telemetry[-1]["theta_est_deg"] - 20.0) < LIVE_TOLERANCE_DEG, telemetry[-1]

@@ -14,17 +14,15 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use softfinger_client::{ClientError, Hand, setpoint_kind};
 use softfinger_shared::{Telemetry, mode, refusal};
+use softfinger_testkit::LIVE_TOLERANCE_DEG;
 use softfinger_tests::kernel::devices::sim_lines;
 use softfinger_tests::kernel::{KERNEL_HAND, helper};
 
-/// How close the plant's true angles must come to their targets in the guest, deg: a loose bound
-/// of liveness that a wrong wiring, scaling or law misses, whatever the host's load. The precision
-/// is asserted in virtual time (`daemon/tests/virtual_time.rs`); here it is printed (FIGURE):
-/// under TCG the loop misses periods (a late wake-up stretches a valve pulse), the plant process
-/// sees the valve lines only every ~0.5 ms, and a busy host starves the whole guest, so the
-/// guest's error tells more of the host than of the controller (0.07–1.6° seen, README "The
-/// hardware backend, measured in the QEMU guest").
-const LIVE_TOLERANCE_DEG: f64 = 2.0;
+// The guest's error is printed (FIGURE) and held to the live tolerance only: under TCG the loop
+// misses periods (a late wake-up stretches a valve pulse), the plant process sees the valve lines
+// only every ~0.5 ms, and a busy host starves the whole guest, so the guest's error tells more of
+// the host than of the controller (0.07–1.6° seen, README "The hardware backend, measured in the
+// QEMU guest"). The precision is asserted in virtual time (`daemon/tests/virtual_time.rs`).
 
 /// One report of the plant: its time, s; the true angles, deg; its longest step since the last, ms.
 struct PlantReport {

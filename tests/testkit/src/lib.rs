@@ -16,6 +16,11 @@ pub use fingerd::{Fingerd, connect, unique_instance};
 pub use virtual_daemon::{VIRTUAL_EPOCH, VirtualClient, VirtualDaemon};
 pub use wait::{TelemetrySubscriber, drain, wait_for, watch};
 
+/// How close a live daemon's finger must come to its setpoint, deg: a loose bound of liveness that a
+/// wrong wiring, scaling or law misses whatever the host's load. Precision is asserted in virtual
+/// time; the live lanes print theirs. (The Python tests' `LIVE_TOLERANCE_DEG` is the same.)
+pub const LIVE_TOLERANCE_DEG: f64 = 2.0;
+
 /// A scratch folder, removed when dropped.
 pub fn scratch() -> tempfile::TempDir {
     tempfile::Builder::new().prefix("softfinger-test").tempdir().expect("a scratch folder in the temporary directory")
