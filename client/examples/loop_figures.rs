@@ -2,7 +2,7 @@
 //! (percentiles), overruns, setpoint-publish to valve-command latency, and the samples lost by
 //! subscribers that keep up while others (up to 8 in all) read too.
 //!
-//! `cargo run --release -p softfinger-client --example loop_figures -- INSTANCE DURATION_S [SUBSCRIBERS [OUT_DIR]]`
+//! `cargo run --release -p softfinger-client --features figures --example loop_figures -- INSTANCE DURATION_S [SUBSCRIBERS [OUT_DIR]]`
 //! against `fingerd run --instance INSTANCE` (see bench/latency.sh). With OUT_DIR it also writes
 //! `rust_setpoint_latency_us.csv` (one latency per line) and `loop_wake_latency_hist.csv`
 //! (`latency_us,count`), for the plot.

@@ -6,7 +6,7 @@
 //! reads its reply after that sleep). Printed: the one-way latency, send → the daemon thread holds
 //! it, per transport.
 //!
-//! `cargo run --release -p softfinger-client --example transport_latency -- [SETPOINTS]`
+//! `cargo run --release -p softfinger-client --features figures --example transport_latency -- [SETPOINTS]`
 
 use std::time::Duration;
 

@@ -7,7 +7,8 @@
 //! steady error of the finger so calibrated (the simulator's step scenario). The same figures on
 //! every run and machine.
 //!
-//! `cargo run --profile test -p softfinger-daemon --example late_wake_ups`
+//! `cargo run --profile test -p softfinger-daemon --example late_wake_ups [-- CONFIG]`: the holds on
+//! the hand of CONFIG (default: the built-in config/sim.toml, at 5 kHz).
 
 use softfinger::calibrate_angle::{AngleCalibration, SETTLE_TIMEOUT_S, Settling};
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
@@ -147,8 +148,11 @@ fn recalibrated(config: &Config, pattern: &Pattern) -> Vec<f64> {
         .collect()
 }
 
-fn main() {
-    let config = Config::parse(SIM_CONFIG, "sim.toml").expect("the built-in configuration");
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let config = match std::env::args().nth(1) {
+        Some(path) => Config::parse(&std::fs::read_to_string(&path)?, &path)?,
+        None => Config::parse(SIM_CONFIG, "sim.toml")?,
+    };
     let true_maps = with_true_maps();
     println!("| late wake-ups | holds: mean steady error | largest overshoot | recalibrated thumb / index |");
     println!("|---|---|---|---|");
@@ -160,4 +164,5 @@ fn main() {
             pattern.name, recalibrated[0], recalibrated[1]
         );
     }
+    Ok(())
 }

@@ -177,7 +177,9 @@ fn priority_and_lease_arbitrate_one_finger() {
     let mut high = daemon.connect();
     let mut low = daemon.connect();
     let telemetry = high.telemetry().unwrap();
-    high.command("ring", setpoint_kind::ANGLE, 40.0, 5, 300).unwrap();
+    // A lease that outlasts the other client's first command, which opens its ports first (0.3 s
+    // did not under the arm64 emulator); when it ends, to the period, is virtual_time.rs's.
+    high.command("ring", setpoint_kind::ANGLE, 40.0, 5, 3000).unwrap();
     assert_eq!(refusal_code(low.command("ring", setpoint_kind::ANGLE, 10.0, 2, 0)), refusal::LOWER_PRIORITY);
     // The high-priority client stops renewing: once its lease ends the finger vents and is free.
     hold_until(&daemon, &telemetry, 1, "ring vented at the lease's end", |s| {

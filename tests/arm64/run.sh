@@ -33,8 +33,9 @@ for test in virtual_time daemon no_alloc; do
   step "arm64 $test under qemu-aarch64" "$(binary "$test")" -q --test-threads=1
 done
 
-# The simulator on both architectures, the same profile's binaries (test: the daemon optimised).
-cargo build -q --profile test -p softfinger-daemon --bin fingerd
+# The simulator on both architectures, the same profile's binaries (test: the daemon optimised);
+# the x86-64 fingerd as the tests build it (after tests/run.sh, nothing is built).
+tests/cargo-test.sh -q --no-run
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 same() { # same SCENARIO SEED
