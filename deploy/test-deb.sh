@@ -13,12 +13,15 @@
 # Run as root (the overlay mount and the chroot). Usage: deploy/test-deb.sh [--profile PROFILE]
 # [--no-build] [--arm64-root]: the binaries of that cargo profile (default release), built here
 # unless --no-build says they are (CI packages those `cargo test` built into target/debug:
-# `--profile dev --no-build`). Last line: `N passed, M failed`.
+# `--profile dev --no-build`). Last line: `N passed, M failed`. `deploy/test-deb.sh --tool` only
+# installs cargo-deb (if it is missing) and exits.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 profile=release no_build= arm64_root=
+install_tool() { command -v cargo-deb >/dev/null || cargo install -q cargo-deb --locked --version 3.8.0; }
 while [ $# -gt 0 ]; do
   case $1 in
+    --tool) install_tool; exit ;;
     --profile) profile=$2; shift 2 ;;
     --no-build) no_build=1; shift ;;
     --arm64-root) arm64_root=1; shift ;;
@@ -40,7 +43,7 @@ check() { # check NAME COMMAND...: one line per check; a failure also shows the 
   fi
 }
 
-command -v cargo-deb >/dev/null || cargo install cargo-deb --locked --version 3.8.0
+install_tool
 compile() { # compile [--target TARGET]: the package's binaries, unless --no-build
   [ -n "$no_build" ] || cargo build -q --profile "$profile" -p softfinger-daemon -p softfinger-client --bins "$@" >&2
 }

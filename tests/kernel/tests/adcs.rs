@@ -112,9 +112,11 @@ fn read_until(inputs: &mut SampledPressures, what: &str, mut done: impl FnMut(f6
 fn spi_read_errors_out_of_range_and_stuck_readings_are_faults() {
     let mut sim = SpiAdcSim::open();
     let adc = Mcp320xSpi::open(SPI_DEVICE, Mcp320x::Mcp3208, 1_000_000, 3.3, &[3]).unwrap();
-    let (sampler, mut inputs) = sampled(Box::new(adc), 1000.0);
-    // A live sensor: the code moves by a bit, at 0 kPa and then at 200 kPa.
+    // A live sensor: the code moves by a bit, at 0 kPa and then at 200 kPa. At 0 kPa before the
+    // sampler starts, which takes its zero from its first readings (not the last test's codes).
     let live = |sim: &mut SpiAdcSim, pa: f64, k: u16| sim.set_codes(&[0, 0, 0, mcp_code(adc_volts(pa)) + k % 2]);
+    live(&mut sim, 0.0, 0);
+    let (sampler, mut inputs) = sampled(Box::new(adc), 1000.0);
     let mut k = 0;
     wait_for("a zero", || {
         k += 1;
@@ -142,8 +144,11 @@ fn spi_read_errors_out_of_range_and_stuck_readings_are_faults() {
 fn i2c_out_of_range_values_are_faults() {
     let mut stub = I2cStub::open();
     let adc = Ads1x15I2c::open(I2C_BUS, I2C_ADDRESS, Ads1x15::Ads1015, &[0]).unwrap();
-    let (sampler, mut inputs) = sampled(Box::new(adc), 3000.0);
     let register = |pa: f64, k: u16| (((adc_volts(pa) / 0.002).round() as u16) + k % 2) << 4;
+    // At 0 kPa before the sampler starts: it takes its zero from its first readings, and the test
+    // before left 1.13 V (about 300 kPa) in the register; a zero over 20 kPa is a fault for good.
+    stub.set_register(0, register(0.0, 0));
+    let (sampler, mut inputs) = sampled(Box::new(adc), 3000.0);
     let mut k = 0;
     wait_for("a zero", || {
         k += 1;
