@@ -11,8 +11,9 @@
 # clients are gone) with the first (before the churn): fds and threads within 2 of it, iceoryx2 files
 # within 5, RSS within 5 % of the highest sample in the churn's first half (the heap's high-water
 # mark; glibc trims the heap and takes it back as clients come and go); 0 telemetry lost by
-# the subscriber that keeps up, 0 unexpected exit codes (0; 3 for a refusal; 137 for a kill), the
-# daemon never restarted (one process, one epoch) and stopping cleanly. Exits 1 if a target fails.
+# the subscriber that keeps up (but what overflowed its buffer while the host did not run it, which
+# is printed), 0 unexpected exit codes (0; 3 for a refusal; 137 for a kill), the daemon never
+# restarted (one process, one epoch) and stopping cleanly. Exits 1 if a target fails.
 # Usage: bench/soak.sh [DURATION_S]   (SOAK_PROFILE=test uses the test profile's optimised build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -131,7 +132,11 @@ import csv, sys
 rows = list(csv.DictReader(open(sys.argv[1])))
 exits = list(csv.DictReader(open(sys.argv[2])))
 kept_up = open(sys.argv[3]).read().split()
-lost = int(kept_up[kept_up.index("lost") + 1]) if "lost" in kept_up else None
+field = lambda name: int(kept_up[kept_up.index(name) + 1]) if name in kept_up else None
+# Lost while the host kept the reader away long enough to fill its buffer (printed, the host's)
+# apart from lost otherwise (a sample the daemon did not deliver: asserted 0).
+lost, overflowed = field("lost"), field("overflowed")
+undelivered = None if lost is None or overflowed is None else lost - overflowed
 # rows[0]: before the churn; rows[1:-1]: during it; rows[-1]: once its last clients are gone.
 first, last = rows[0], rows[-1]
 churn = rows[1:-1]
@@ -152,7 +157,8 @@ checks = [
      f'{first["threads"]} → {last["threads"]}'),
     ("iceoryx2 files within 5 of the start", int(last["iceoryx2_files"]) <= int(first["iceoryx2_files"]) + 5,
      f'{first["iceoryx2_files"]} → {last["iceoryx2_files"]}'),
-    ("0 telemetry lost by the subscriber that keeps up", lost == 0, " ".join(kept_up)),
+    ("0 telemetry lost by the subscriber that keeps up, but while the host kept it away past its buffer",
+     undelivered == 0, " ".join(kept_up)),
     ("0 unexpected exit codes", not unexpected, f"{len(exits)} clients, {killed} killed, unexpected: {unexpected[:5]}"),
     ("the daemon never restarted", len({r["epoch"] for r in rows}) == 1, f'epochs {sorted({r["epoch"] for r in rows})}'),
     ("the daemon stopped cleanly on SIGTERM", sys.argv[4] == "0", f"exit code {sys.argv[4]}"),

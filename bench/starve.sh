@@ -51,12 +51,14 @@ for round in $(seq "$rounds"); do
       printf '\n[hardware]\nsim_time = "%s"\n' "$mode" >> "$out/starve.toml"
       instance="starve$$"
       ctl=("$bin/fingerctl" --instance "$instance")
+      # The hog first: its interpreter's start, at SCHED_FIFO 99 too, would stall the loop for over
+      # the 100 ms after which the daemon faults every finger (loop stalled).
+      hog_pid=
+      if [ "$starved" = yes ]; then hog & hog_pid=$!; sleep 1; fi
       "$bin/fingerd" run --config "$out/starve.toml" --instance "$instance" --scenario "$out/starve-leak.toml" \
         --finger index 2> "$out/starve-fingerd.log" &
       daemon=$!
       for _ in $(seq 100); do "${ctl[@]}" status >/dev/null 2>&1 && break; sleep 0.1; done
-      hog_pid=
-      if [ "$starved" = yes ]; then hog & hog_pid=$!; fi
       before=$("${ctl[@]}" status --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["overruns"])')
       "${ctl[@]}" set middle 30 && "${ctl[@]}" set index 25
       sleep 2
