@@ -11,34 +11,19 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use softfinger::calibrate_angle::{AngleCalibration, SETTLE_TIMEOUT_S, Settling};
-use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
+use softfinger::config::{Config, ControllerKind};
 use softfinger::sim::{batch, scenario::Scenario};
 use softfinger_client::Hand;
 use softfinger_shared::setpoint_kind;
-use softfinger_testkit::{LIVE_TOLERANCE_DEG, VirtualClient, VirtualDaemon};
-
-/// The true maps of thumb and index: μ1 ±15 %, μ2 ±3, dead zones at both ends of 0.03–0.08 MPa.
-const TRUTHS: [(&str, f64, f64, f64); 2] =
-    [("thumb", 1.15 * 1176.96, 1.61 + 3.0, 0.08), ("index", 0.85 * 1176.96, 1.61 - 3.0, 0.03)];
+use softfinger_testkit::{
+    LIVE_TOLERANCE_DEG, TRUE_ANGLE_MAPS, VirtualClient, VirtualDaemon, config_with_true_angle_maps,
+};
 
 /// How close the finger recalibrated in virtual time must hold its angle, deg.
 const STEADY_ERROR_BOUND_DEG: f64 = 0.1;
 /// The pressures of the calibration, kPa, and how long each is held before it may count as settled, s.
 const PRESSURES_KPA: [f64; 6] = [60.0, 100.0, 140.0, 180.0, 220.0, 260.0];
 const SETTLE_S: f64 = 0.6;
-
-/// The shipped configuration with the true maps as those fingers' own plants.
-fn with_true_maps() -> String {
-    let mut text = SIM_CONFIG.to_owned();
-    for (name, mu1, mu2, dead_zone) in TRUTHS {
-        let section = format!("name = \"{name}\"\n");
-        let plant = format!(
-            "{section}\n[finger.plant]\nangle_mu1 = {mu1}\nangle_mu2 = {mu2}\nangle_dead_zone_mpa = {dead_zone}\n"
-        );
-        text = text.replacen(&section, &plant, 1);
-    }
-    text
-}
 
 /// The steady error of the step scenario on finger `index`'s plant, calibrated as given (mean
 /// over the seeds of `batch::SEEDS`).
@@ -131,10 +116,10 @@ fn calibrate_in_virtual_time(daemon: &mut VirtualDaemon, finger: &str) -> (f64, 
 
 #[test]
 fn a_finger_recalibrated_in_virtual_time_goes_where_it_is_told() {
-    let config = Config::parse(&with_true_maps(), "true-maps.toml").unwrap();
+    let config = Config::parse(&config_with_true_angle_maps(), "true-maps.toml").unwrap();
     let mut daemon = VirtualDaemon::new(&config, &[]);
-    let fits: Vec<_> = TRUTHS.iter().map(|(name, ..)| calibrate_in_virtual_time(&mut daemon, name)).collect();
-    for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUTHS.into_iter().zip(fits).enumerate() {
+    let fits: Vec<_> = TRUE_ANGLE_MAPS.iter().map(|(name, ..)| calibrate_in_virtual_time(&mut daemon, name)).collect();
+    for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUE_ANGLE_MAPS.into_iter().zip(fits).enumerate() {
         let (before, after) = (steady_error(&config, i, None), steady_error(&config, i, Some(fitted)));
         eprintln!(
             "virtual time, {name}: true map ({mu1:.1}, {mu2:.2}, {dead_zone}), fitted {fitted:?}; steady error {before:.3}° → {after:.4}°"
@@ -145,15 +130,16 @@ fn a_finger_recalibrated_in_virtual_time_goes_where_it_is_told() {
 
 #[test]
 fn fingerctl_calibrate_angle_recalibrates_a_finger_of_a_live_daemon() {
-    let config = Config::parse(&with_true_maps(), "true-maps.toml").unwrap();
+    let config = Config::parse(&config_with_true_angle_maps(), "true-maps.toml").unwrap();
     let instance = softfinger_testkit::unique_instance("cal");
     let (daemon_instance, daemon_config) = (instance.clone(), config.clone());
     let daemon = std::thread::spawn(move || softfinger::daemon::run::run(&daemon_config, &daemon_instance, &[]));
-    let fits: Vec<_> = TRUTHS.iter().enumerate().map(|(i, (name, ..))| calibrate(&instance, name, i)).collect();
+    let fits: Vec<_> =
+        TRUE_ANGLE_MAPS.iter().enumerate().map(|(i, (name, ..))| calibrate(&instance, name, i)).collect();
     nix::sys::signal::raise(nix::sys::signal::Signal::SIGTERM).unwrap();
     daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");
 
-    for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUTHS.into_iter().zip(fits).enumerate() {
+    for (i, ((name, mu1, mu2, dead_zone), fitted)) in TRUE_ANGLE_MAPS.into_iter().zip(fits).enumerate() {
         let (before, after) = (steady_error(&config, i, None), steady_error(&config, i, Some(fitted)));
         eprintln!(
             "FIGURE live daemon, {name}: true map ({mu1:.1}, {mu2:.2}, {dead_zone}), fitted {fitted:?}; steady error {before:.3}° → {after:.4}°"

@@ -15,7 +15,7 @@ use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::sim::plant::PlantTime;
 use softfinger::sim::{batch, scenario::Scenario};
 use softfinger_shared::setpoint_kind;
-use softfinger_testkit::{VirtualClient, VirtualDaemon};
+use softfinger_testkit::{TRUE_ANGLE_MAPS, VirtualClient, VirtualDaemon, config_with_true_angle_maps};
 
 /// A share of the cycles woken late, and by how many periods at most.
 struct Pattern {
@@ -93,27 +93,16 @@ fn holds(config: &Config, pattern: &Pattern) -> (f64, f64) {
     (error_sum / samples as f64, overshoot)
 }
 
-/// The true maps of `client/tests/calibrate_angle.rs`: μ1 ±15 %, μ2 ±3, dead zones of 0.08 and 0.03 MPa.
-const TRUTHS: [(&str, f64, f64, f64); 2] =
-    [("thumb", 1.15 * 1176.96, 1.61 + 3.0, 0.08), ("index", 0.85 * 1176.96, 1.61 - 3.0, 0.03)];
-
+/// The shipped configuration with the true maps of `client/tests/calibrate_angle.rs`.
 fn with_true_maps() -> Config {
-    let mut text = SIM_CONFIG.to_owned();
-    for (name, mu1, mu2, dead_zone) in TRUTHS {
-        let section = format!("name = \"{name}\"\n");
-        let plant = format!(
-            "{section}\n[finger.plant]\nangle_mu1 = {mu1}\nangle_mu2 = {mu2}\nangle_dead_zone_mpa = {dead_zone}\n"
-        );
-        text = text.replacen(&section, &plant, 1);
-    }
-    Config::parse(&text, "true-maps.toml").expect("a valid configuration")
+    Config::parse(&config_with_true_angle_maps(), "true-maps.toml").expect("a valid configuration")
 }
 
 /// Recalibrates thumb and index under `pattern`; the steady error of each so calibrated, deg.
 fn recalibrated(config: &Config, pattern: &Pattern) -> Vec<f64> {
     let mut daemon = VirtualDaemon::with_plant_time(config, PlantTime::Wall, &[]);
     let mut k = 0;
-    TRUTHS
+    TRUE_ANGLE_MAPS
         .iter()
         .enumerate()
         .map(|(index, (name, ..))| {

@@ -1,11 +1,13 @@
 //! The support library of every Rust test of softfinger: the daemon's core on a virtual clock
 //! (`VirtualDaemon`, where precision is asserted), `fingerd` as a process on an instance of its own
 //! with its log kept (`Fingerd`), connecting with a deadline, waiting on telemetry with a dump of
-//! every finger and the daemon's log when the wait times out, scratch folders, and the helper
-//! programs the tests start (the examples of the crate under test).
+//! every finger and the daemon's log when the wait times out, scratch folders, fingers with angle
+//! maps other than their calibration, and the helper programs the tests start (the examples of
+//! the crate under test).
 
 mod fingerd;
 pub mod raw;
+mod true_maps;
 mod virtual_daemon;
 mod wait;
 
@@ -13,6 +15,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 pub use fingerd::{Fingerd, connect, unique_instance};
+pub use true_maps::{TRUE_ANGLE_MAPS, config_with_true_angle_maps};
 pub use virtual_daemon::{VIRTUAL_EPOCH, VirtualClient, VirtualDaemon};
 pub use wait::{TelemetrySubscriber, drain, wait_for, watch};
 
