@@ -16,14 +16,12 @@ use softfinger::sim::{batch, scenario::Scenario};
 use softfinger_client::Hand;
 use softfinger_shared::setpoint_kind;
 use softfinger_testkit::{
-    LIVE_TOLERANCE_DEG, TRUE_ANGLE_MAPS, VirtualClient, VirtualDaemon, config_with_true_angle_maps,
+    CALIBRATION_PRESSURES_KPA, CALIBRATION_SETTLE_S, LIVE_TOLERANCE_DEG, TRUE_ANGLE_MAPS, VirtualClient, VirtualDaemon,
+    config_with_true_angle_maps,
 };
 
 /// How close the finger recalibrated in virtual time must hold its angle, deg.
 const STEADY_ERROR_BOUND_DEG: f64 = 0.1;
-/// The pressures of the calibration, kPa, and how long each is held before it may count as settled, s.
-const PRESSURES_KPA: [f64; 6] = [60.0, 100.0, 140.0, 180.0, 220.0, 260.0];
-const SETTLE_S: f64 = 0.6;
 
 /// The steady error of the step scenario on finger `index`'s plant, calibrated as given (mean
 /// over the seeds of `batch::SEEDS`).
@@ -51,11 +49,11 @@ fn connect(instance: &str) -> Hand {
 /// Runs `fingerctl calibrate-angle` on `finger`, answering with its true angle; returns the fit.
 fn calibrate(instance: &str, finger: &str, index: usize) -> (f64, f64, f64) {
     let hand = connect(instance);
-    let pressures = PRESSURES_KPA.map(|p| p.to_string()).join(",");
+    let pressures = CALIBRATION_PRESSURES_KPA.map(|p| p.to_string()).join(",");
     let telemetry = hand.telemetry().unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
         .args(["--instance", instance, "calibrate-angle", finger, "--pressures-kpa", &pressures])
-        .args(["--settle-s", &SETTLE_S.to_string()])
+        .args(["--settle-s", &CALIBRATION_SETTLE_S.to_string()])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -92,12 +90,12 @@ fn calibrate(instance: &str, finger: &str, index: usize) -> (f64, f64, f64) {
 fn calibrate_in_virtual_time(daemon: &mut VirtualDaemon, finger: &str) -> (f64, f64, f64) {
     let index = daemon.finger(finger);
     let mut client = VirtualClient::new(1 + index as u64);
-    let mut calibration = AngleCalibration::new(&PRESSURES_KPA, SETTLE_S);
+    let mut calibration = AngleCalibration::new(&CALIBRATION_PRESSURES_KPA, CALIBRATION_SETTLE_S);
     while let Some(pressure_kpa) = calibration.target_kpa() {
         client.command(daemon, finger, setpoint_kind::PRESSURE, pressure_kpa, 1, 0).expect("a pressure to hold");
         calibration.hold_from(daemon.now_ns());
         let mut settled = None;
-        daemon.run_until(SETTLE_S + SETTLE_TIMEOUT_S, |s| {
+        daemon.run_until(CALIBRATION_SETTLE_S + SETTLE_TIMEOUT_S, |s| {
             settled = match calibration.sample(s.t_ns, s.finger[index].p_meas_kpa) {
                 Settling::Waiting => None,
                 done => Some((done, s.finger[index].theta_true_deg)),

@@ -15,7 +15,10 @@ use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
 use softfinger::sim::plant::PlantTime;
 use softfinger::sim::{batch, scenario::Scenario};
 use softfinger_shared::setpoint_kind;
-use softfinger_testkit::{TRUE_ANGLE_MAPS, VirtualClient, VirtualDaemon, config_with_true_angle_maps};
+use softfinger_testkit::{
+    CALIBRATION_PRESSURES_KPA, CALIBRATION_SETTLE_S, TRUE_ANGLE_MAPS, VirtualClient, VirtualDaemon,
+    config_with_true_angle_maps,
+};
 
 /// A share of the cycles woken late, and by how many periods at most.
 struct Pattern {
@@ -107,12 +110,12 @@ fn recalibrated(config: &Config, pattern: &Pattern) -> Vec<f64> {
         .enumerate()
         .map(|(index, (name, ..))| {
             let mut client = VirtualClient::new(1 + index as u64);
-            let mut calibration = AngleCalibration::new(&[60.0, 100.0, 140.0, 180.0, 220.0, 260.0], 0.6);
+            let mut calibration = AngleCalibration::new(&CALIBRATION_PRESSURES_KPA, CALIBRATION_SETTLE_S);
             while let Some(pressure_kpa) = calibration.target_kpa() {
                 client.command(&mut daemon, name, setpoint_kind::PRESSURE, pressure_kpa, 1, 0).expect("accepted");
                 calibration.hold_from(daemon.now_ns());
                 let (mut settled, mut last_t_ns) = (None, 0);
-                run(&mut daemon, pattern, &mut k, 0.6 + SETTLE_TIMEOUT_S, |d| {
+                run(&mut daemon, pattern, &mut k, CALIBRATION_SETTLE_S + SETTLE_TIMEOUT_S, |d| {
                     let s = d.latest();
                     if s.t_ns != last_t_ns {
                         last_t_ns = s.t_ns;

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::process::Command;
 
 pub use fingerd::{Fingerd, connect, unique_instance};
-pub use true_maps::{TRUE_ANGLE_MAPS, config_with_true_angle_maps};
+pub use true_maps::{CALIBRATION_PRESSURES_KPA, CALIBRATION_SETTLE_S, TRUE_ANGLE_MAPS, config_with_true_angle_maps};
 pub use virtual_daemon::{VIRTUAL_EPOCH, VirtualClient, VirtualDaemon};
 pub use wait::{TelemetrySubscriber, drain, wait_for, watch};
 

@@ -5,6 +5,11 @@
 
 use softfinger::config::SIM_CONFIG;
 
+/// The pressures a recalibration of these fingers holds, kPa, and how long each is held before it
+/// may count as settled, s.
+pub const CALIBRATION_PRESSURES_KPA: [f64; 6] = [60.0, 100.0, 140.0, 180.0, 220.0, 260.0];
+pub const CALIBRATION_SETTLE_S: f64 = 0.6;
+
 /// The true maps: finger, μ1, μ2, dead zone (MPa).
 pub const TRUE_ANGLE_MAPS: [(&str, f64, f64, f64); 2] =
     [("thumb", 1.15 * 1176.96, 1.61 + 3.0, 0.08), ("index", 0.85 * 1176.96, 1.61 - 3.0, 0.03)];
