@@ -171,6 +171,8 @@ fn a_streaming_command_stops_when_its_daemon_restarts() {
     assert!(!owned(&json), "nobody commanded the new daemon's index: {index}");
     assert_eq!(index["mode"], "vented", "{index}");
     assert_eq!(index["setpoints_accepted"], 0, "{index}");
-    second.kill().unwrap();
-    second.wait().unwrap();
+    // SIGTERM: a daemon that stops cleanly leaves nothing behind; the first one's leftovers went
+    // when the second started.
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(second.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    assert!(second.wait().unwrap().success(), "the second daemon stops cleanly on SIGTERM");
 }

@@ -103,13 +103,15 @@ fn three_clients_drive_three_fingers_at_once() {
         .map(|(finger, angle)| {
             let instance = instance.clone();
             std::thread::spawn(move || {
-                let mut hand = Hand::connect(&instance).unwrap();
-                hand.command(finger, setpoint_kind::ANGLE, angle, 1, 0).unwrap();
+                let mut hand = softfinger_testkit::connect(&instance, PATIENCE)?;
+                hand.command(finger, setpoint_kind::ANGLE, angle, 1, 0)
             })
         })
         .collect();
     for client in clients {
-        client.join().unwrap();
+        if let Err(e) = client.join().expect("a client thread") {
+            panic!("a client's setpoint: {e}\nfingerd's log:\n{}", daemon.log());
+        }
     }
     hold_until(&daemon, &telemetry, 200, "thumb 20°, middle 45°, little 60°", |s| {
         near(s, 0, 20.0) && near(s, 2, 45.0) && near(s, 4, 60.0) && s.finger[1].mode == mode::VENTED

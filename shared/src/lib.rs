@@ -495,6 +495,19 @@ pub fn live_daemons(config: &iceoryx2::config::Config) -> usize {
     live
 }
 
+/// Removes what dead processes of an instance (a SIGKILLed daemon or client) left behind: their
+/// nodes and the ports and services only they held. Every process that creates a node lists every
+/// node of every instance first, so leftovers slow all of them.
+pub fn remove_dead_nodes(config: &iceoryx2::config::Config) {
+    use iceoryx2::prelude::{CallbackProgression, Node, NodeState, ipc};
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
+}
+
 /// The iceoryx2 configuration of an instance: every service of one daemon, and of the clients that
 /// speak to it, lives under a prefix of its own in /dev/shm, so that several daemons and test runs
 /// share a machine without seeing each other.

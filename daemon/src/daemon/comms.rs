@@ -65,22 +65,12 @@ pub struct Ports {
     events: Notifier<ipc::Service>,
 }
 
-/// Removes what dead processes (a SIGKILLed daemon or client) of this instance left behind.
-fn remove_stale_resources(config: &iceoryx2::config::Config) {
-    let _ = Node::<ipc::Service>::list(config, |state| {
-        if let NodeState::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
-        }
-        CallbackProgression::Continue
-    });
-}
-
 /// Creates the services of `instance` with the daemon's QoS, after removing what dead processes of
 /// the instance left. A service that outlived its daemon because a client still holds it is opened
 /// again with the same QoS (only the daemon ever creates them, so the QoS always agree).
 pub fn create(instance: &str) -> Result<Ports, CommsError> {
     let config = iceoryx_config(instance)?;
-    remove_stale_resources(&config);
+    softfinger_shared::remove_dead_nodes(&config);
     if softfinger_shared::live_daemons(&config) > 0 {
         return Err(CommsError::AlreadyRunning { instance: instance.to_owned() });
     }
@@ -316,7 +306,7 @@ pub fn serve<C: Clock>(
         core.tick(now, &mut Wire { ports, log, counters: &mut counters });
         if ticks % CLEANUP_TICKS == 0 {
             // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
-            remove_stale_resources(ports.node.config());
+            softfinger_shared::remove_dead_nodes(ports.node.config());
         }
         if ticks % STATS_LOG_TICKS == 0 {
             let _ = log.send(Report::Stats(*stats.read()));

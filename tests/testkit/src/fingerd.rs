@@ -97,12 +97,26 @@ impl Fingerd {
     }
 }
 
+/// How long a dropped daemon is given to stop on SIGTERM before it is killed.
+const STOP_PATIENCE: Duration = Duration::from_secs(5);
+
 impl Drop for Fingerd {
-    /// A failed test must not leave its daemon running.
+    /// A test, failed or not, leaves neither its daemon running nor its instance's leftovers: the
+    /// daemon is stopped (SIGTERM, then SIGKILL), and what dead processes of the instance left is
+    /// removed (each is listed by every later node's creation: hundreds made the daemon's start
+    /// take 6 s under the arm64 emulator).
     fn drop(&mut self) {
         if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = kill(self.pid(), Signal::SIGTERM);
+            let deadline = Instant::now() + STOP_PATIENCE;
+            while matches!(self.child.try_wait(), Ok(None)) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
             let _ = self.child.kill();
             let _ = self.child.wait();
+        }
+        if let Ok(config) = softfinger_shared::iceoryx_config(&self.instance) {
+            softfinger_shared::remove_dead_nodes(&config);
         }
     }
 }
