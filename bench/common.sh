@@ -5,7 +5,8 @@
 out=bench/out
 mkdir -p "$out"
 cargo build --release -q -p softfinger-daemon --bin fingerd
-cargo build --release -q -p softfinger-client --bin fingerctl --example loop_figures --features figures
+cargo build --release -q -p fingerctl --bin fingerctl
+cargo build --release -q -p softfinger-client --example loop_figures --features figures
 venv=target/python-venv
 
 # bench_python PACKAGE...: the venv, with these PyPI packages.

@@ -28,8 +28,8 @@ if [ "$profile" = test ]; then
   # As the Rust tests build them (after tests/run.sh's Rust stage, nothing is built).
   tests/cargo-test.sh -q --no-run
 else
-  cargo build -q --profile "$profile" -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl \
-    --example soak_subscribers
+  cargo build -q --profile "$profile" -p softfinger-daemon --bin fingerd -p fingerctl --bin fingerctl \
+    -p softfinger-client --example soak_subscribers
 fi
 bin=target/$([ "$profile" = release ] && echo release || echo debug)
 venv=target/python-venv

@@ -12,7 +12,7 @@ rounds=${1:-1}
 out=bench/out
 mkdir -p "$out"
 # The test profile's build: the daemon's crates optimised, as the tests run them.
-cargo build -q --profile test -p softfinger-daemon --bin fingerd -p softfinger-client --bin fingerctl
+cargo build -q --profile test -p softfinger-daemon --bin fingerd -p fingerctl --bin fingerctl
 bin=target/debug
 printf 'duration_s = 3600.0\n[[leak]]\nat_s = 0.0\nconductance_ratio = 0.02\n' > "$out/starve-leak.toml"
 

@@ -45,7 +45,7 @@ check() { # check NAME COMMAND...: one line per check; a failure also shows the 
 
 install_tool
 compile() { # compile [--target TARGET]: the package's binaries, unless --no-build
-  [ -n "$no_build" ] || cargo build -q --profile "$profile" -p softfinger-daemon -p softfinger-client --bins "$@" >&2
+  [ -n "$no_build" ] || cargo build -q --profile "$profile" -p softfinger-daemon -p fingerctl --bins "$@" >&2
 }
 pack() { # pack [CARGO-DEB OPTION...]: the package of the binaries built; prints its path
   cargo deb -q --no-build --strip --profile "$profile" -p softfinger-daemon "$@" | tail -1

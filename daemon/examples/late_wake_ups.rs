@@ -3,7 +3,7 @@
 //! as they were, as a real one would), the loop woken late on a deterministic share of its cycles.
 //! For each pattern of late wake-ups: every finger held at a series of angles, the mean |true angle
 //! − setpoint| over the last second of each 2 s hold and the largest overshoot; then the true
-//! angle maps of `client/tests/calibrate_angle.rs` recalibrated under the same pattern, and the
+//! angle maps of `client/fingerctl/tests/calibrate_angle.rs` recalibrated under the same pattern, and the
 //! steady error of the finger so calibrated (the simulator's step scenario). The same figures on
 //! every run and machine.
 //!
@@ -96,7 +96,7 @@ fn holds(config: &Config, pattern: &Pattern) -> (f64, f64) {
     (error_sum / samples as f64, overshoot)
 }
 
-/// The shipped configuration with the true maps of `client/tests/calibrate_angle.rs`.
+/// The shipped configuration with the true maps of `client/fingerctl/tests/calibrate_angle.rs`.
 fn with_true_maps() -> Config {
     Config::parse(&config_with_true_angle_maps(), "true-maps.toml").expect("a valid configuration")
 }

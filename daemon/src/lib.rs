@@ -20,7 +20,6 @@ pub mod control;
 pub mod daemon;
 pub mod hw;
 pub mod interface;
-pub mod logging;
 pub mod model;
 pub mod rt;
 pub mod sim;

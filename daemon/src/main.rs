@@ -109,7 +109,7 @@ impl Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    softfinger::logging::init(softfinger::logging::DAEMON_DEFAULT);
+    softfinger_shared::logging::init(softfinger_shared::logging::DAEMON_DEFAULT);
     let result =
         match cli.command.unwrap_or(Command::Run { config: None, instance: None, scenario: None, finger: None }) {
             Command::Run { config, instance, scenario, finger } => {

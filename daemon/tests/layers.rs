@@ -5,7 +5,7 @@ use std::path::Path;
 
 /// The library's modules, bottom layer first. A module may use its own layer and those below.
 const LAYERS: &[&[&str]] = &[
-    &["units", "toml_input", "logging"],
+    &["units", "toml_input"],
     &["interface"],
     &["model"],
     &["control", "calibrate", "calibrate_angle"],

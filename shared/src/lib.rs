@@ -2,6 +2,9 @@
 //! memory. Every payload is `#[repr(C)]`, fixed-size, free of pointers, and carries
 //! `PROTOCOL_VERSION`; `docs/ipc.md` writes down their layout for clients in other languages.
 
+#[cfg(feature = "logging")]
+pub mod logging;
+
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the payloads below; a receiver drops a payload of another version, and the daemon

@@ -11,7 +11,7 @@ cd "$(dirname "$0")/../.."
 target=aarch64-unknown-linux-gnu
 list=target/$target/test-binaries.txt
 mkdir -p "target/$target"
-cargo test --no-run --message-format=json --target "$target" -p softfinger-daemon -p softfinger-client \
+cargo test --no-run --message-format=json --target "$target" -p softfinger-daemon -p fingerctl \
   -p softfinger-tests --features softfinger-tests/kernel-devices \
   --test virtual_time --test daemon --test no_alloc --test fingerctl --test kernel \
   | python3 -c '

@@ -56,7 +56,7 @@ fn configuration(cli: &Cli) -> Result<BridgeConfig, config::ConfigError> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    softfinger::logging::init(softfinger::logging::CLIENT_DEFAULT);
+    softfinger_shared::logging::init(softfinger_shared::logging::CLIENT_DEFAULT);
     let config = match configuration(&cli) {
         Ok(config) => config,
         Err(e) => {

@@ -203,7 +203,7 @@ fn main() -> ExitCode {
     let _ =
         unsafe { nix::sys::signal::signal(nix::sys::signal::Signal::SIGPIPE, nix::sys::signal::SigHandler::SigDfl) };
     let cli = Cli::parse();
-    softfinger::logging::init(softfinger::logging::CLIENT_DEFAULT);
+    softfinger_shared::logging::init(softfinger_shared::logging::CLIENT_DEFAULT);
     let instance = cli
         .instance
         .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())

@@ -1,4 +1,4 @@
-//! Logging of both binaries: tracing to stderr, filtered by `RUST_LOG` (its directives, for
+//! Logging of every program (fingerd, fingerctl, the Zenoh bridge): tracing to stderr, filtered by `RUST_LOG` (its directives, for
 //! example `RUST_LOG=debug` or `RUST_LOG=softfinger=debug`), else by a default per binary.
 //! iceoryx2 logs through tracing too (its target `iceoryx2_bb_loggers`), silent below errors unless
 //! `RUST_LOG` asks for it.
@@ -7,7 +7,7 @@ use tracing_subscriber::EnvFilter;
 
 /// fingerd's filter when `RUST_LOG` is unset.
 pub const DAEMON_DEFAULT: &str = "info,iceoryx2_bb_loggers=error";
-/// fingerctl's filter when `RUST_LOG` is unset: warnings only, so that its output is the command's.
+/// fingerctl's and the bridge's filter when `RUST_LOG` is unset: warnings only, so that its output is the command's.
 pub const CLIENT_DEFAULT: &str = "warn,iceoryx2_bb_loggers=error";
 
 /// Installs the subscriber once per process (later calls keep the first).
