@@ -32,16 +32,31 @@ stage() { # stage NAME COMMAND...
   echo "=== $1: $((SECONDS - start)) s"
 }
 begun=$SECONDS
+# The Python venv (PyPI's packages, downloaded and unpacked) is made while cargo builds, on the
+# CPU time the build leaves (SCHED_IDLE); the Python stages wait for it.
+venv_job=
+if [[ " ${stages[*]} " =~ " python " || " ${stages[*]} " =~ " zenoh " ]]; then
+  mkdir -p target
+  idle=(); command -v chrt >/dev/null && idle=(chrt -i 0)
+  "${idle[@]}" client/python/run-tests.sh --venv > target/python-venv.log 2>&1 &
+  venv_job=$!
+fi
+venv_ready() { # the venv's job, once (its failure shows, and the stage makes the venv itself)
+  [ -n "$venv_job" ] || return 0
+  wait "$venv_job" || { echo "making the Python venv failed:"; cat target/python-venv.log; }
+  venv_job=
+}
 for s in "${stages[@]}"; do
   case "$s" in
     # One build of the test profile for everything: the Python stage and the soak use its binaries.
     # The default targets (examples built as programs: some tests run them), then the benchmarks
     # once each, in the one selection of tests/cargo-test.sh.
     rust) stage "rust: cargo test" sh -c "tests/cargo-test.sh && tests/cargo-test.sh --benches" ;;
-    python) stage "python: the Python client against fingerd" client/python/run-tests.sh ;;
+    python) venv_ready; stage "python: the Python client against fingerd" client/python/run-tests.sh ;;
     soak) stage "soak: one minute of client churn" env SOAK_PROFILE=test bench/soak.sh 60 ;;
     zenoh)
       stage "zenoh: the bridge's Rust tests" cargo test -p softfinger-zenoh
+      venv_ready
       stage "zenoh: Python sessions through the bridge" client/python/run-tests.sh --zenoh
       ;;
   esac

@@ -11,8 +11,11 @@ cd "$(dirname "$0")/../.."
 target=aarch64-unknown-linux-gnu
 list=target/$target/test-binaries.txt
 mkdir -p "target/$target"
-cargo test --no-run --message-format=json --target "$target" -p softfinger-daemon -p fingerctl \
-  -p softfinger-tests --features softfinger-tests/kernel-devices \
+# The packages and features of both commands are the same: another selection resolves the
+# dependencies' features anew and builds the daemon's crate a second time (150 s).
+selection=(--profile test --target "$target" -p softfinger-daemon -p fingerctl -p softfinger-tests
+  --features softfinger-tests/kernel-devices)
+cargo test --no-run --message-format=json "${selection[@]}" \
   --test virtual_time --test daemon --test no_alloc --test fingerctl --test kernel \
   | python3 -c '
 import json, sys
@@ -23,4 +26,5 @@ for line in sys.stdin:
     elif m.get("reason") == "compiler-message" and m["message"].get("level") == "error":
         print(m["message"]["rendered"], file=sys.stderr)' >"$list.part"
 mv "$list.part" "$list"
-cargo build -q --profile test --target "$target" -p softfinger-daemon --examples
+# The helper programs the tests start (the daemon's examples).
+cargo build -q "${selection[@]}" --examples
