@@ -15,6 +15,34 @@ use softfinger_client::{ClientError, Hand, LeasedFinger};
 /// Lease of the held pressure, ms: a fingerctl that dies lets go within this.
 const LEASE_MS: u32 = 250;
 
+/// What the arguments say by themselves (before connecting): pressures that are numbers above
+/// zero, one finite angle per pressure if angles are given, a settle time in [0, 60] s.
+pub fn check_arguments(pressures_kpa: &[f64], angles_deg: Option<&[f64]>, settle_s: f64) -> Result<(), ClientError> {
+    if pressures_kpa.is_empty() {
+        return Err(ClientError::Input("--pressures-kpa: give at least one pressure".into()));
+    }
+    if let Some(bad) = pressures_kpa.iter().find(|p| !(p.is_finite() && **p > 0.0)) {
+        return Err(ClientError::Input(format!("--pressures-kpa: {bad} is not a pressure above 0 kPa")));
+    }
+    if let Some(angles) = angles_deg {
+        if angles.len() != pressures_kpa.len() {
+            return Err(ClientError::Input(format!(
+                "--angles-deg has {} angles for {} pressures",
+                angles.len(),
+                pressures_kpa.len()
+            )));
+        }
+        if let Some(bad) = angles.iter().find(|a| !a.is_finite()) {
+            return Err(ClientError::Input(format!("--angles-deg: {bad} is not a finite number")));
+        }
+    }
+    if !(settle_s.is_finite() && (0.0..=60.0).contains(&settle_s)) {
+        return Err(ClientError::Input(format!("--settle-s must lie in [0, 60] s, got {settle_s}")));
+    }
+    Ok(())
+}
+
+/// Runs the recalibration of `finger` (its arguments checked by `check_arguments`).
 pub fn run(
     hand: &Hand,
     instance: &str,
@@ -31,27 +59,8 @@ pub fn run(
         return Err(ClientError::Input(format!("no finger {finger:?}; the hand has {names:?}")));
     };
     let limit = fingers[index].max_pressure_kpa;
-    for &p in pressures_kpa {
-        if !(p.is_finite() && p > 0.0 && p <= limit) {
-            return Err(ClientError::Input(format!(
-                "--pressures-kpa: {p} is outside (0, {limit}] kPa, {finger}'s limit"
-            )));
-        }
-    }
-    if let Some(angles) = angles_deg {
-        if angles.len() != pressures_kpa.len() {
-            return Err(ClientError::Input(format!(
-                "--angles-deg has {} angles for {} pressures",
-                angles.len(),
-                pressures_kpa.len()
-            )));
-        }
-        if let Some(bad) = angles.iter().find(|a| !a.is_finite()) {
-            return Err(ClientError::Input(format!("--angles-deg: {bad} is not a finite number")));
-        }
-    }
-    if !(settle_s.is_finite() && (0.0..=60.0).contains(&settle_s)) {
-        return Err(ClientError::Input(format!("--settle-s must lie in [0, 60] s, got {settle_s}")));
+    if let Some(p) = pressures_kpa.iter().find(|p| **p > limit) {
+        return Err(ClientError::Input(format!("--pressures-kpa: {p} is outside (0, {limit}] kPa, {finger}'s limit")));
     }
     let (telemetry, _) = crate::telemetry_and_names(hand)?;
     let held = LeasedFinger::hold_pressure(instance, finger, pressures_kpa[0], priority, LEASE_MS)?;

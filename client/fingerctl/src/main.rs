@@ -147,6 +147,18 @@ impl LeaseArgs {
         if !(self.stream_hz.is_finite() && (1.0..=5000.0).contains(&self.stream_hz)) {
             return Err(ClientError::Input(format!("--stream-hz must lie in [1, 5000], got {}", self.stream_hz)));
         }
+        // A lease shorter than two of the stream's periods lapses between setpoints: the finger
+        // would vent and be taken again, over and over.
+        let period_ms = 1e3 / self.stream_hz;
+        if f64::from(self.lease_ms) < 2.0 * period_ms {
+            return Err(ClientError::Input(format!(
+                "--lease-ms {} lapses between two setpoints of --stream-hz {} (one every {period_ms:.1} ms): \
+                 a lease must cover two; stream at {:.0} Hz or more, or give a longer lease (at most 250 ms)",
+                self.lease_ms,
+                self.stream_hz,
+                (2e3 / f64::from(self.lease_ms)).ceil()
+            )));
+        }
         Ok(())
     }
 }
@@ -156,6 +168,20 @@ fn positive(name: &str, value: f64) -> Result<(), ClientError> {
         Ok(())
     } else {
         Err(ClientError::Input(format!("{name} must be a finite number > 0, got {value}")))
+    }
+}
+
+/// The refresh rates `monitor --rate-hz` takes, per second.
+const MONITOR_RATE_HZ: (f64, f64) = (0.1, 60.0);
+/// The telemetry rates per finger `foxglove --rate-hz` takes, per second.
+const FOXGLOVE_RATE_HZ: (f64, f64) = (0.1, 1000.0);
+
+/// A rate within `[low, high]` per second.
+fn rate(name: &str, value: f64, (low, high): (f64, f64)) -> Result<(), ClientError> {
+    if value.is_finite() && (low..=high).contains(&value) {
+        Ok(())
+    } else {
+        Err(ClientError::Input(format!("{name} must lie in [{low}, {high}] per second, got {value:?}")))
     }
 }
 
@@ -179,7 +205,6 @@ fn stream(
     duration_s: f64,
     angle: impl Fn(f64) -> f64,
 ) -> Result<(), ClientError> {
-    lease.check()?;
     let start = Instant::now();
     let mut stream = Stream::start(hand, finger, angle(0.0), lease.priority, lease.lease_ms)?;
     let tick = Duration::from_secs_f64(1.0 / lease.stream_hz);
@@ -222,7 +247,59 @@ fn main() -> ExitCode {
     }
 }
 
+/// Checks what a command's arguments say by themselves, before anything connects: a bad argument
+/// is exit 2 whether a daemon runs or not. What needs the hand (a finger's name, its limits) is
+/// checked by the daemon, or once connected.
+fn check_arguments(command: &Command) -> Result<(), ClientError> {
+    match command {
+        Command::Status { .. } | Command::Set { .. } | Command::ClearFault { .. } => Ok(()),
+        Command::Vent { finger, all } => match (finger, all) {
+            (Some(_), false) | (None, true) => Ok(()),
+            _ => Err(ClientError::Input("give a FINGER or --all".into())),
+        },
+        Command::HoldPressure { pressure_kpa, .. } if !pressure_kpa.is_finite() => {
+            Err(ClientError::Input(format!("the pressure must be a finite number, got {pressure_kpa}")))
+        }
+        Command::HoldPressure { .. } => Ok(()),
+        Command::CalibrateAngle { pressures_kpa, angles_deg, settle_s, .. } => {
+            calibrate_angle::check_arguments(pressures_kpa, angles_deg.as_deref(), *settle_s)
+        }
+        Command::Step { angles_deg, dwell_s, lease, .. } => {
+            duration("--dwell-s", *dwell_s)?;
+            if angles_deg.is_empty() {
+                return Err(ClientError::Input("give at least one angle".into()));
+            }
+            let total = dwell_s * angles_deg.len() as f64;
+            if total > MAX_DURATION_S {
+                return Err(ClientError::Input(format!(
+                    "{} angles of --dwell-s {dwell_s} make {total} s, more than {MAX_DURATION_S} s (24 h)",
+                    angles_deg.len()
+                )));
+            }
+            lease.check()
+        }
+        Command::Sine { bias_deg, amp_deg, freq_hz, duration_s, lease, .. } => {
+            duration("--duration-s", *duration_s)?;
+            lease.check()?;
+            let nyquist_hz = lease.stream_hz / 2.0;
+            if !(freq_hz.is_finite() && *freq_hz > 0.0 && *freq_hz <= nyquist_hz) {
+                return Err(ClientError::Input(format!(
+                    "--freq-hz must lie in (0, {nyquist_hz}] Hz (half of --stream-hz), got {freq_hz:?}"
+                )));
+            }
+            if !(bias_deg.is_finite() && amp_deg.is_finite()) {
+                return Err(ClientError::Input("--bias-deg and --amp-deg must be finite".into()));
+            }
+            Ok(())
+        }
+        Command::Record { duration_s, .. } => duration("--duration-s", *duration_s),
+        Command::Foxglove { rate_hz, .. } => rate("--rate-hz", *rate_hz, FOXGLOVE_RATE_HZ),
+        Command::Monitor { rate_hz } => rate("--rate-hz", *rate_hz, MONITOR_RATE_HZ),
+    }
+}
+
 fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
+    check_arguments(&command)?;
     let mut hand = Hand::connect(instance)?;
     match command {
         Command::Status { json } => {
@@ -237,58 +314,32 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
         Command::Set { finger, angle_deg, priority } => {
             hand.command(&finger, setpoint_kind::ANGLE, angle_deg, priority, 0)
         }
-        Command::Vent { finger, all } => {
-            let names: Vec<String> = match (finger, all) {
-                (Some(f), false) => vec![f],
-                (None, true) => finger_names(&hand.status(Duration::from_secs(1))?),
-                _ => return Err(ClientError::Input("give a FINGER or --all".into())),
+        Command::Vent { finger, .. } => {
+            let names: Vec<String> = match finger {
+                Some(f) => vec![f],
+                None => finger_names(&hand.status(Duration::from_secs(1))?),
             };
             names.iter().try_for_each(|f| hand.command(f, setpoint_kind::VENT, 0.0, 255, 0))
         }
         Command::ClearFault { finger } => hand.command(&finger, setpoint_kind::CLEAR_FAULT, 0.0, 255, 0),
         Command::HoldPressure { finger, pressure_kpa, priority } => {
-            if !pressure_kpa.is_finite() {
-                return Err(ClientError::Input(format!("the pressure must be a finite number, got {pressure_kpa}")));
-            }
             hand.command(&finger, setpoint_kind::PRESSURE, pressure_kpa, priority, 0)
         }
         Command::CalibrateAngle { finger, pressures_kpa, angles_deg, settle_s, priority } => {
             calibrate_angle::run(&hand, instance, &finger, &pressures_kpa, angles_deg.as_deref(), settle_s, priority)
         }
         Command::Step { finger, angles_deg, dwell_s, lease } => {
-            duration("--dwell-s", dwell_s)?;
-            if angles_deg.is_empty() {
-                return Err(ClientError::Input("give at least one angle".into()));
-            }
             let total = dwell_s * angles_deg.len() as f64;
-            if total > MAX_DURATION_S {
-                return Err(ClientError::Input(format!(
-                    "{} angles of --dwell-s {dwell_s} make {total} s, more than {MAX_DURATION_S} s (24 h)",
-                    angles_deg.len()
-                )));
-            }
             stream(&mut hand, &finger, &lease, total, |t| {
                 angles_deg[((t / dwell_s) as usize).min(angles_deg.len() - 1)]
             })
         }
         Command::Sine { finger, bias_deg, amp_deg, freq_hz, duration_s, lease } => {
-            duration("--duration-s", duration_s)?;
-            lease.check()?;
-            let nyquist_hz = lease.stream_hz / 2.0;
-            if !(freq_hz.is_finite() && freq_hz > 0.0 && freq_hz <= nyquist_hz) {
-                return Err(ClientError::Input(format!(
-                    "--freq-hz must lie in (0, {nyquist_hz}] Hz (half of --stream-hz), got {freq_hz:?}"
-                )));
-            }
-            if !(bias_deg.is_finite() && amp_deg.is_finite()) {
-                return Err(ClientError::Input("--bias-deg and --amp-deg must be finite".into()));
-            }
             stream(&mut hand, &finger, &lease, duration_s, |t| {
                 bias_deg + amp_deg * (2.0 * std::f64::consts::PI * freq_hz * t).sin()
             })
         }
         Command::Record { duration_s, out } => {
-            duration("--duration-s", duration_s)?;
             if out.extension().is_some_and(|e| e == "mcap") {
                 mcap_record::record(&hand, duration_s, &out)
             } else {
@@ -296,13 +347,9 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             }
         }
         Command::Foxglove { host, port, rate_hz, allow_commands } => {
-            positive("--rate-hz", rate_hz)?;
             foxglove_bridge::run(hand, &host, port, rate_hz, allow_commands)
         }
-        Command::Monitor { rate_hz } => {
-            positive("--rate-hz", rate_hz)?;
-            monitor::run(hand, rate_hz)
-        }
+        Command::Monitor { rate_hz } => monitor::run(hand, rate_hz),
     }
 }
 

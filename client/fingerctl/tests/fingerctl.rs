@@ -176,3 +176,37 @@ fn a_streaming_command_stops_when_its_daemon_restarts() {
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(second.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
     assert!(second.wait().unwrap().success(), "the second daemon stops cleanly on SIGTERM");
 }
+
+#[test]
+fn bad_arguments_are_named_with_exit_2_before_anything_connects() {
+    // No daemon serves this instance: an argument check that came after connecting would say so
+    // (exit 1) instead.
+    let nobody = softfinger_testkit::unique_instance("nobody");
+    let sine = ["sine", "index", "--bias-deg", "30", "--amp-deg", "5", "--duration-s", "5"];
+    let cases: [(Vec<&str>, &str); 12] = [
+        (vec!["monitor", "--rate-hz", "1e-300"], "--rate-hz must lie in [0.1, 60]"),
+        (vec!["monitor", "--rate-hz", "1e308"], "--rate-hz must lie in [0.1, 60]"),
+        (vec!["foxglove", "--rate-hz", "1e-300"], "--rate-hz must lie in [0.1, 1000]"),
+        (
+            [&sine[..], &["--freq-hz", "0.5", "--stream-hz", "1", "--lease-ms", "50"]].concat(),
+            "--lease-ms 50 lapses between",
+        ),
+        ([&sine[..], &["--freq-hz", "300"]].concat(), "--freq-hz must lie in (0, 250]"),
+        (vec!["step", "index", "10,20", "--dwell-s", "0.1", "--lease-ms", "900"], "--lease-ms must lie in [1, 250]"),
+        (vec!["step", "index", "10,20", "--dwell-s", "nan"], "--dwell-s"),
+        (vec!["record", "--duration-s", "-1", "--out", "unused.csv"], "--duration-s"),
+        (vec!["vent"], "give a FINGER or --all"),
+        (vec!["hold-pressure", "index", "nan"], "the pressure must be a finite number"),
+        (vec!["calibrate-angle", "index", "--pressures-kpa", "50,-1"], "--pressures-kpa: -1 is not a pressure"),
+        (
+            vec!["calibrate-angle", "index", "--pressures-kpa", "50,80", "--angles-deg", "10"],
+            "--angles-deg has 1 angles",
+        ),
+    ];
+    for (args, named) in cases {
+        let out = fingerctl(&nobody, &args);
+        let said = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {said}");
+        assert!(said.contains(named), "{args:?} should name {named:?}: {said}");
+    }
+}

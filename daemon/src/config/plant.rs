@@ -190,4 +190,15 @@ mod tests {
         let e = parse("[[finger]]\nname = \"a\"\n[finger.plant]\nspeed = 1.0\n").unwrap_err();
         assert_eq!(e.key, "finger[0].plant.speed");
     }
+
+    #[test]
+    fn a_simulated_sensor_that_saturates_below_the_pressure_limit_is_refused() {
+        let e = parse("[plant]\nsensor_full_scale_kpa = 200.0\n[[finger]]\nname = \"a\"\n").unwrap_err();
+        assert_eq!((e.key.as_str(), e.line), ("plant.sensor_full_scale_kpa", Some(2)));
+        assert!(e.message.contains("below finger[0].limits.max_pressure_kpa (300 kPa)"), "{}", e.message);
+        let e = parse("[[finger]]\nname = \"a\"\n[finger.plant]\nsensor_full_scale_kpa = 250.0\n").unwrap_err();
+        assert_eq!((e.key.as_str(), e.line), ("finger[0].plant.sensor_full_scale_kpa", Some(4)));
+        let config = "[plant]\nsensor_full_scale_kpa = 200.0\n[[finger]]\nname = \"a\"\n[finger.limits]\nmax_pressure_kpa = 150.0\nmax_angle_deg = 10.0\n";
+        assert!(parse(config).is_ok(), "a limit below the full scale");
+    }
 }

@@ -91,6 +91,18 @@ impl FingerConfig {
             ));
         }
         within(format!("{at}.limits.max_angle_deg"), l.max_angle_deg, l.min_angle_deg, 360.0)?;
+        let full_scale_kpa = config.finger_plant(self).sensor_full_scale_kpa;
+        if full_scale_kpa < l.max_pressure_kpa {
+            // A sensor that saturates below the limit reads "not there yet" while the chamber fills on.
+            let key = if self.plant.sensor_full_scale_kpa.is_some() { format!("{at}.plant") } else { "plant".into() };
+            return Err((
+                format!("{key}.sensor_full_scale_kpa"),
+                format!(
+                    "{full_scale_kpa} kPa is below {at}.limits.max_pressure_kpa ({} kPa): the simulated sensor would saturate before the limit",
+                    l.max_pressure_kpa
+                ),
+            ));
+        }
         let supply = config.supply.pressure_kpa;
         let reachable_kpa = l.max_pressure_kpa.min(supply);
         let top_deg = map.angle(reachable_kpa * 1e3).to_degrees();
