@@ -14,15 +14,18 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use softfinger_client::{ClientError, Hand, setpoint_kind};
 use softfinger_shared::{Telemetry, mode, refusal};
-use softfinger_testkit::LIVE_TOLERANCE_DEG;
 use softfinger_tests::kernel::devices::sim_lines;
 use softfinger_tests::kernel::{KERNEL_HAND, helper};
 
-// The guest's error is printed (FIGURE) and held to the live tolerance only: under TCG the loop
-// misses periods (a late wake-up stretches a valve pulse), the plant process sees the valve lines
-// only every ~0.5 ms, and a busy host starves the whole guest, so the guest's error tells more of
-// the host than of the controller (0.07–1.6° seen, README "The hardware backend, measured in the
-// QEMU guest"). The precision is asserted in virtual time (`daemon/tests/virtual_time.rs`).
+/// How close each finger's true angle must come to its target in the guest, deg (mean over a
+/// round's third second): a bound of liveness, not of precision. Under TCG the loop misses periods
+/// (a late wake-up stretches a valve pulse), the plant process sees the valve lines only every
+/// ~0.5 ms, and a busy host starves the whole guest: the arm64 guest's error went from 0.6–1.1° on
+/// an idle host to 1.95° beside two idle-priority busy loops, and past the testkit's 2° once in CI.
+/// A finger wired to another's lines or not driven at all misses by its whole step (10–40°); the
+/// ADCs' scaling is asserted exactly by the `adcs` tests, the precision in virtual time
+/// (`daemon/tests/virtual_time.rs`). The error is printed (FIGURE).
+const GUEST_TOLERANCE_DEG: f64 = 5.0;
 
 /// One report of the plant: its time, s; the true angles, deg; its longest step since the last, ms.
 struct PlantReport {
@@ -230,7 +233,7 @@ fn closed_loop_setpoints_reach_their_angles_through_the_kernel() {
         );
         for (f, e) in result.errors.iter().enumerate() {
             assert!(
-                *e < LIVE_TOLERANCE_DEG,
+                *e < GUEST_TOLERANCE_DEG,
                 "round {round}, finger {f}: mean error {e:.4} deg (the plant's longest step {:.1} ms, the loop's overruns {}); fingerd's log:\n{}",
                 result.longest_plant_step_ms,
                 result.overruns,
