@@ -14,14 +14,25 @@
 # [--no-build] [--arm64-root]: the binaries of that cargo profile (default release), built here
 # unless --no-build says they are (CI packages those `cargo test` built into target/debug:
 # `--profile dev --no-build`). Last line: `N passed, M failed`. `deploy/test-deb.sh --tool` only
-# installs cargo-deb (if it is missing) and exits.
+# installs cargo-deb (if it is missing) and exits; `--make-arm64-root` only makes the arm64 root
+# (if it is missing) and exits.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 profile=release no_build= arm64_root=
 install_tool() { command -v cargo-deb >/dev/null || cargo install -q cargo-deb --locked --version 3.8.0; }
+arm64_base=target/arm64-root/$(. /etc/os-release && echo "$VERSION_CODENAME")
+make_arm64_root() { # the arm64 root, unless it is there
+  source tests/arm64/emulator.sh
+  [ ! -x "$arm64_base/bin/sh" ] || return 0
+  command -v debootstrap >/dev/null || DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null
+  rm -rf "$arm64_base.part" && mkdir -p "$(dirname "$arm64_base")"
+  debootstrap --arch=arm64 --variant=minbase "$(basename "$arm64_base")" "$arm64_base.part" http://deb.debian.org/debian >&2
+  mv "$arm64_base.part" "$arm64_base"
+}
 while [ $# -gt 0 ]; do
   case $1 in
     --tool) install_tool; exit ;;
+    --make-arm64-root) make_arm64_root; exit ;;
     --profile) profile=$2; shift 2 ;;
     --no-build) no_build=1; shift ;;
     --arm64-root) arm64_root=1; shift ;;
@@ -158,15 +169,8 @@ installs amd64 "$amd64_deb"
 upgrades amd64 "$amd64_deb" "$amd64_next"
 
 if [ -n "$arm64_root" ]; then
-  source tests/arm64/emulator.sh
-  base=target/arm64-root/$(. /etc/os-release && echo "$VERSION_CODENAME")
-  if [ ! -x "$base/bin/sh" ]; then
-    command -v debootstrap >/dev/null || DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null
-    rm -rf "$base.part" && mkdir -p "$(dirname "$base")"
-    debootstrap --arch=arm64 --variant=minbase "$(basename "$base")" "$base.part" http://deb.debian.org/debian >&2
-    mv "$base.part" "$base"
-  fi
-  throwaway "$(realpath "$base")"
+  make_arm64_root
+  throwaway "$(realpath "$arm64_base")"
   check "arm64: the root runs arm64 programs" test "$(in_root uname -m)" = aarch64
   installs arm64 "$arm64_deb"
 fi
