@@ -6,6 +6,7 @@
 //! counts every verdict. The same behaviours over iceoryx2, in wall time, are `daemon.rs`'s.
 
 use softfinger::config::{Config, SIM_CONFIG};
+use softfinger::daemon::housekeeping::Report;
 use softfinger::sim::plant::{PlantEvent, PlantFault};
 use softfinger_shared::{Telemetry, event, fault, mode, refusal, setpoint_kind};
 use softfinger_testkit::{VirtualClient, VirtualDaemon};
@@ -198,4 +199,39 @@ fn a_valve_that_moves_no_air_is_found_and_latched_or_only_reported() {
     assert!(index.mode == mode::TRACKING && index.k1 == 1 && index.p_meas_kpa < 1.0, "asks for air that never comes");
     assert_eq!((middle.mode, middle.faults), (mode::TRACKING, 0), "middle is healthy");
     assert!((middle.theta_true_deg - 30.0).abs() < 0.3, "middle at {}°", middle.theta_true_deg);
+}
+
+#[test]
+fn a_fault_shows_in_the_status_the_log_and_an_event_at_once_whatever_the_decimation() {
+    let mut config = sim();
+    // The accepted maximum: a telemetry sample every 20 s at 5 kHz.
+    config.control_loop.telemetry_decimation = 100_000;
+    let k1_dead = [(0.0, 1, PlantEvent::Fault(PlantFault::K1Stuck(false)))];
+    let mut daemon = VirtualDaemon::new(&config, &k1_dead);
+    let index = daemon.finger("index");
+    let mut client = VirtualClient::new(1);
+    client.set_angle(&mut daemon, "index", 30.0, 1, 0);
+    let start_ns = daemon.now_ns();
+    while daemon.status().finger[index].mode != mode::FAULTED {
+        assert!(daemon.now_ns() - start_ns < 50_000_000, "no fault in the status 50 ms after the setpoint");
+        daemon.cycle_late(0);
+    }
+    let shown_ms = (daemon.now_ns() - start_ns) as f64 * 1e-6;
+    eprintln!("K1 moving no air, decimation 100000: in the status {shown_ms:.1} ms after the setpoint");
+    let status = daemon.status().finger[index];
+    assert_ne!(status.faults & fault::K1_NO_FLOW, 0, "{}", fault::describe(status.faults));
+    assert!(daemon.events().contains(&event::FAULT), "a fault event");
+    let latched = daemon
+        .reports()
+        .iter()
+        .any(|r| matches!(r, Report::Faults { finger, flags } if finger == "index" && flags & fault::K1_NO_FLOW != 0));
+    assert!(latched, "a log line for the latch: {:?}", daemon.reports());
+    // The clear shows at once too: a finger whose cause the safe state cannot show is tested again.
+    client.command(&mut daemon, "index", setpoint_kind::CLEAR_FAULT, 0.0, 1, 0).expect("the clear accepted");
+    let cleared_ns = daemon.now_ns();
+    while daemon.status().finger[index].mode == mode::FAULTED {
+        assert!(daemon.now_ns() - cleared_ns < 2_000_000, "still faulted 2 ms after the clear");
+        daemon.cycle_late(0);
+    }
+    assert!(matches!(daemon.reports().last(), Some(Report::Faults { flags: 0, .. })), "{:?}", daemon.reports());
 }

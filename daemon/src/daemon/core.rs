@@ -1,18 +1,19 @@
 //! The daemon's core, without its wire: the arbiter's verdict on each command, handed to the loop;
-//! the leases that end; what the loop's telemetry says of each finger (faults newly latched, modes,
-//! owners); the status. Every call is given its time. The comms thread drives it on iceoryx2 in wall
+//! the leases that end; what the loop's state says of each finger (faults newly latched or cleared,
+//! modes, setpoints: every cycle's, whatever the telemetry's decimation); the owners; the status;
+//! the telemetry to publish. Every call is given its time. The comms thread drives it on iceoryx2 in wall
 //! time; tests drive it in-process, beside the hand loop, on a virtual clock.
 
 use std::sync::Arc;
 
 use softfinger_shared::{
     FingerStatus, MAX_FINGERS, PROTOCOL_VERSION, REASON_LEN, Setpoint, SetpointReply, Status, Telemetry, event, fault,
-    refusal, text_field,
+    mode, refusal, text_field,
 };
 
 use crate::daemon::arbiter::{Arbiter, Verdict};
 use crate::daemon::housekeeping::Report;
-use crate::rt::hand_loop::LoopPorts;
+use crate::rt::hand_loop::{HandState, LoopPorts};
 use crate::rt::stall_watch::Heartbeat;
 use crate::rt::thread::LoopStats;
 
@@ -35,14 +36,12 @@ pub struct StatusTemplate {
     pub fingers: Vec<FingerStatus>,
 }
 
-/// What the core remembers between ticks: what telemetry last said of each finger, and what it
-/// last reported.
+/// What the core remembers between ticks: the loop's state of each finger as it last read it, the
+/// stall trips and the owners it last reported.
 struct Seen {
     trips: u64,
     owners: [u64; MAX_FINGERS],
-    faults: [u32; MAX_FINGERS],
-    modes: [u8; MAX_FINGERS],
-    setpoints_deg: [f64; MAX_FINGERS],
+    fingers: HandState,
 }
 
 /// The daemon's core for one hand.
@@ -57,13 +56,7 @@ pub struct Core {
 
 impl Core {
     pub fn new(arbiter: Arbiter, loop_ports: LoopPorts, template: StatusTemplate, heartbeat: Arc<Heartbeat>) -> Self {
-        let seen = Seen {
-            trips: 0,
-            owners: [0; MAX_FINGERS],
-            faults: [0; MAX_FINGERS],
-            modes: [0; MAX_FINGERS],
-            setpoints_deg: [0.0; MAX_FINGERS],
-        };
+        let seen = Seen { trips: 0, owners: [0; MAX_FINGERS], fingers: *loop_ports.state.output_buffer() };
         Self { arbiter, loop_ports, template, heartbeat, seen }
     }
 
@@ -97,47 +90,54 @@ impl Core {
         reply(setpoint.client_id, setpoint.sequence, setpoint.finger, (accepted, code, &reason), self.epoch())
     }
 
-    /// The work of one tick at `now_ns`: the leases that ended go to the loop, the loop's telemetry
-    /// is published (a fault event for every fault newly latched), a change of owner is reported.
+    /// The work of one tick at `now_ns`: the leases that ended go to the loop, the loop's state is
+    /// read (a fault event and a report for every fault newly latched), its telemetry published, a
+    /// change of owner reported.
     pub fn tick(&mut self, now_ns: u64, out: &mut impl Outbox) {
         for (index, command) in self.arbiter.expire(now_ns) {
             self.loop_ports.commands[index].write(command);
         }
-        self.forward_telemetry(out);
+        self.observe_loop(out);
+        while let Some(sample) = self.loop_ports.telemetry.pop() {
+            out.telemetry(&sample);
+        }
         self.report_owners(out);
     }
 
-    /// Publishes the loop's telemetry and raises a fault event for every fault newly latched.
-    fn forward_telemetry(&mut self, out: &mut impl Outbox) {
-        let fingers = self.template.fingers.len();
+    /// Reads the loop's state: a fault event for every finger that latched a fault since the last
+    /// look, a report of each latch and clear. A stall trip counts at once, before the stalled loop
+    /// runs again (and says so).
+    fn observe_loop(&mut self, out: &mut impl Outbox) {
+        let fingers = self.template.fingers.len().min(MAX_FINGERS);
         let seen = &mut self.seen;
         let mut fault_rose = false;
         let trips = self.heartbeat.trips();
         if trips != seen.trips {
-            // The loop stalled: every finger is faulted, though no telemetry says so yet.
+            // The loop stalled: every finger is faulted, though the loop has not said so yet.
             seen.trips = trips;
             fault_rose = true;
-            for finger_faults in seen.faults.iter_mut().take(fingers) {
-                *finger_faults |= fault::LOOP_STALLED;
+            for finger in seen.fingers.iter_mut().take(fingers) {
+                finger.faults |= fault::LOOP_STALLED;
+                finger.mode = mode::FAULTED;
             }
         }
-        const LATCHING: u32 = fault::LATCHING;
-        while let Some(sample) = self.loop_ports.telemetry.pop() {
-            for i in 0..usize::from(sample.finger_count).min(MAX_FINGERS) {
-                let f = &sample.finger[i];
-                let latched = f.faults & LATCHING;
-                fault_rose |= latched & !seen.faults[i] != 0;
-                if latched != seen.faults[i] & LATCHING {
-                    let finger = self.template.fingers.get(i).map_or("?", |t| t.name.as_str()).to_owned();
-                    let flags = if latched == 0 { 0 } else { f.faults };
-                    out.report(Report::Faults { finger, flags });
-                }
-                seen.faults[i] = f.faults;
-                seen.modes[i] = f.mode;
-                seen.setpoints_deg[i] = f.setpoint_deg;
+        if !self.loop_ports.state.updated() {
+            if fault_rose {
+                out.event(event::FAULT);
             }
-            out.telemetry(&sample);
+            return;
         }
+        let state = self.loop_ports.state.read();
+        for (i, (now, before)) in state.iter().zip(seen.fingers.iter()).take(fingers).enumerate() {
+            let finger = || self.template.fingers[i].name.as_str().to_owned();
+            if now.latches != before.latches {
+                fault_rose = true;
+                out.report(Report::Faults { finger: finger(), flags: now.faults | now.latched });
+            } else if now.latched == 0 && before.latched != 0 {
+                out.report(Report::Faults { finger: finger(), flags: 0 });
+            }
+        }
+        seen.fingers = *state;
         if fault_rose {
             out.event(event::FAULT);
         }
@@ -174,14 +174,14 @@ impl Core {
         for (i, base) in template.fingers.iter().enumerate() {
             let report = self.arbiter.report(i);
             status.finger[i] = FingerStatus {
-                setpoint_deg: self.seen.setpoints_deg[i],
+                setpoint_deg: self.seen.fingers[i].setpoint_deg,
                 owner_client_id: report.owner.map_or(0, |o| o.client_id),
                 owner_priority: report.owner.map_or(0, |o| o.priority),
                 lease_left_ms: report.owner.map_or(0, |o| o.lease_until_ns.saturating_sub(now_ns) / 1_000_000),
                 setpoints_accepted: report.accepted,
                 setpoints_refused: report.refused,
-                faults: self.seen.faults[i],
-                mode: self.seen.modes[i],
+                faults: self.seen.fingers[i].faults,
+                mode: self.seen.fingers[i].mode,
                 ..*base
             };
         }

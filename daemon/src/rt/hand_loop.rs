@@ -1,9 +1,12 @@
 //! One hand's control cycle, read → update → write for every finger, with the safety that no
 //! command can override: a finger starts vented, a lease that ends sends it to its safe action, a
 //! measurement that is not a number latches a fault that holds it at its safe action (vented, or
-//! both valves closed) until cleared, and the controller itself vents above the pressure limit. It trades with the comms thread only through wait-free structures: a
-//! triple buffer per finger brings the latest command in, a bounded lock-free queue takes telemetry
-//! out (a full queue drops the sample and counts it). After construction it does not allocate.
+//! both valves closed) until cleared, and the controller itself vents above the pressure limit. It
+//! trades with the comms thread only through wait-free structures: a triple buffer per finger
+//! brings the latest command in, another takes each cycle's state of every finger out (mode,
+//! faults, setpoint: what the status and the fault events are made of, whatever the decimation),
+//! and a bounded lock-free queue takes telemetry out (a full queue drops the sample and counts it).
+//! After construction it does not allocate.
 
 use std::sync::Arc;
 
@@ -67,9 +70,29 @@ impl FingerCommand {
     pub const VENT: Self = Self { target: Target::Vent, lease_until_ns: 0, clear_faults: 0, stamp_ns: 0 };
 }
 
+/// What the loop says of one finger at the end of every cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FingerState {
+    /// One of `mode`.
+    pub mode: u8,
+    /// Every flag of the cycle (latched, found, over-pressure, lease expired): `fault`'s bits.
+    pub faults: u32,
+    /// The faults latched: the finger is at its safe action until they are cleared.
+    pub latched: u32,
+    /// Raised by one each cycle that latched a fault not latched before, so that a fault latched
+    /// and cleared between two looks of the comms thread is still seen.
+    pub latches: u64,
+    /// The setpoint in effect, deg (0 when there is none).
+    pub setpoint_deg: f64,
+}
+
+/// Every finger's state, as the loop last published it.
+pub type HandState = [FingerState; MAX_FINGERS];
+
 /// The comms thread's ends of a hand loop's exchange.
 pub struct LoopPorts {
     pub commands: Vec<Input<FingerCommand>>,
+    pub state: Output<HandState>,
     pub telemetry: Arc<ArrayQueue<Telemetry>>,
 }
 
@@ -85,6 +108,8 @@ struct FingerSlot {
     /// safe state shows (a sensor fault needs no such memory: an invalid reading latches again in
     /// the very cycle).
     present: Faults,
+    /// Cycles that latched a fault not latched before (`FingerState::latches`).
+    latches: u64,
 }
 
 /// The control cycle of one hand.
@@ -93,6 +118,7 @@ pub struct HandLoop<B: Backend + Truth> {
     backend: B,
     measured: Vec<f64>,
     valves: Vec<ValveCommand>,
+    state: Input<HandState>,
     telemetry: Arc<ArrayQueue<Telemetry>>,
     decimation: u64,
     cycle: u64,
@@ -123,15 +149,19 @@ impl<B: Backend + Truth> HandLoop<B> {
                     cleared: 0,
                     latched: Faults::empty(),
                     present: Faults::empty(),
+                    latches: 0,
                 }
             })
             .collect();
         let telemetry = Arc::new(ArrayQueue::new(queue_len.max(1)));
+        let initial = [FingerState { mode: mode::VENTED, ..FingerState::default() }; MAX_FINGERS];
+        let (state, state_out) = triple_buffer(&initial);
         let hand = Self {
             fingers,
             backend,
             measured: vec![0.0; n],
             valves: vec![ValveCommand::Vent; n],
+            state,
             telemetry: Arc::clone(&telemetry),
             decimation: decimation.max(1),
             cycle: 0,
@@ -140,7 +170,7 @@ impl<B: Backend + Truth> HandLoop<B> {
             heartbeat: Arc::new(Heartbeat::default()),
             trips_seen: 0,
         };
-        (hand, LoopPorts { commands: inputs, telemetry })
+        (hand, LoopPorts { commands: inputs, state: state_out, telemetry })
     }
 
     /// The backend (a test's simulated plant: its truth, its scheduled events).
@@ -188,7 +218,7 @@ impl<B: Backend + Truth> HandLoop<B> {
             // its safe action until its faults are cleared.
             self.trips_seen = trips;
             for slot in &mut self.fingers {
-                slot.latched |= Faults::LOOP_STALLED;
+                slot.latch(Faults::LOOP_STALLED);
             }
         }
         let read = self.backend.read(&CycleTime { now_ns, elapsed_s }, &mut self.measured);
@@ -206,6 +236,7 @@ impl<B: Backend + Truth> HandLoop<B> {
             timing,
             finger: [FingerTelemetry::default(); MAX_FINGERS],
         });
+        let state = self.state.input_buffer_mut();
         for (i, slot) in self.fingers.iter_mut().enumerate() {
             let sensor_faults = match read {
                 Ok(()) => self.backend.faults(i),
@@ -214,6 +245,13 @@ impl<B: Backend + Truth> HandLoop<B> {
             slot.controller.elapsed(elapsed_s);
             let (command, report) = slot.cycle(now_ns, self.measured[i], sensor_faults);
             self.valves[i] = command;
+            state[i] = FingerState {
+                mode: report.mode,
+                faults: report.faults,
+                latched: slot.latched.bits(),
+                latches: slot.latches,
+                setpoint_deg: report.setpoint_deg,
+            };
             if let Some(sample) = sample.as_mut() {
                 sample.finger[i] =
                     FingerTelemetry { theta_true_deg: rad_to_deg(self.backend.true_angle_rad(i)), ..report };
@@ -222,10 +260,16 @@ impl<B: Backend + Truth> HandLoop<B> {
         if self.backend.write(&self.valves).is_err() {
             // The error state: every finger keeps to its safe action until its faults are cleared.
             self.hardware_errors += 1;
-            for slot in &mut self.fingers {
-                slot.latched |= Faults::VALVE_WRITE_FAILED;
+            let state = self.state.input_buffer_mut();
+            for (slot, state) in self.fingers.iter_mut().zip(state.iter_mut()) {
+                slot.latch(Faults::VALVE_WRITE_FAILED);
+                state.latched = slot.latched.bits();
+                state.faults |= state.latched;
+                state.mode = mode::FAULTED;
+                state.latches = slot.latches;
             }
         }
+        self.state.publish();
         if let Some(sample) = sample
             && self.telemetry.push(sample).is_err()
         {
@@ -244,6 +288,14 @@ impl<B: Backend + Truth> HandLoop<B> {
 }
 
 impl FingerSlot {
+    /// Latches `faults`, counting the latch when one of them is new.
+    fn latch(&mut self, faults: Faults) {
+        if !self.latched.contains(faults) {
+            self.latches += 1;
+        }
+        self.latched |= faults;
+    }
+
     /// One finger's cycle, with the sensor's reasons for a NaN: the command to write and its
     /// telemetry.
     fn cycle(&mut self, now_ns: u64, measured_pa: f64, sensor_faults: Faults) -> (ValveCommand, FingerTelemetry) {
@@ -285,13 +337,13 @@ impl FingerSlot {
         let found = out.diagnosis.faults;
         self.present = found;
         if self.latch_diagnosis {
-            self.latched |= found & Faults::from_bits_retain(fault::LATCHING);
+            self.latch(found & Faults::from_bits_retain(fault::LATCHING));
         }
         let mut flags = self.latched | found;
         match out.safety {
             Override::InvalidMeasurement => {
                 let sensor = Faults::SENSOR_INVALID | sensor_faults;
-                self.latched |= sensor;
+                self.latch(sensor);
                 flags |= sensor;
             }
             Override::OverPressure => flags |= Faults::OVER_PRESSURE,
