@@ -5,8 +5,10 @@
 use crate::config::{Config, ControllerKind, FingerConfig, PlantConfig, ShutdownValves, SimTime};
 use crate::control::asmc_eso::{AsmcEso, AsmcEsoGains};
 use crate::control::diagnosis::{Diagnosis, LeakLimits};
+use crate::control::fill_guard::FillGuard;
 use crate::control::finger_controller::{FingerController, PressureLaw};
 use crate::control::hysteresis::Hysteresis;
+use crate::control::reading_check::ReadingCheck;
 use crate::control::reference::{ReferenceShaper, ShaperParams};
 use crate::control::valve_learning::{self, LearnedValves, LearningLimits};
 use crate::control::valve_realiser::{Pacing, ValveRealiser};
@@ -229,13 +231,15 @@ impl FingerConfig {
         let leak_limits = LeakLimits { warn: d.leak_warn, fault: d.leak_fault };
         let diagnosis = Diagnosis::new(valves, b_hat, period_s, leak_limits);
         let limit_pa = kpa_to_pa(self.limits.max_pressure_kpa);
+        let guard = FillGuard::new(valves, b_hat, limit_pa, period_s);
+        let reading = ReadingCheck::new(valves, b_hat, limit_pa, period_s);
         FingerController::new(
             self.angle_map(),
             shaper,
             pressure_law,
             realiser,
             (limit_pa, period_s),
-            (diagnosis, prior),
+            (diagnosis, guard, reading, prior),
         )
     }
 }

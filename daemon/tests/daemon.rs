@@ -155,12 +155,14 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     hand.command("index", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
     hand.command("middle", setpoint_kind::ANGLE, 30.0, 1, 0).unwrap();
     // Both, in either order: a loop that often wakes late (under an emulator) finds the fault later.
-    let sample = hold_until(&reported, &telemetry, 200, "middle at 30°, index's K1 reported as moving no air", |s| {
-        near(s, 2, 30.0) && s.finger[1].faults & softfinger_shared::fault::K1_NO_FLOW != 0
+    // The diagnosis reports K1 moving no air; once K1 has been open as long as the model allows to
+    // reach the pressure limit, the fill guard shuts it (a stuck sensor would look the same).
+    let sample = hold_until(&reported, &telemetry, 200, "middle at 30°, index's fill reported unseen", |s| {
+        near(s, 2, 30.0) && s.finger[1].faults & softfinger_shared::fault::FILL_UNSEEN != 0
     });
     let index = &sample.finger[1];
-    assert!(index.k1 == 1 && index.p_meas_kpa < 1.0, "index asks for air that never comes: {index:?}");
-    assert_eq!((index.mode, sample.finger[2].faults), (mode::TRACKING, 0), "middle is healthy");
+    assert!(index.k1 == 0 && index.p_meas_kpa < 1.0, "index's K1 shut by the guard: {index:?}");
+    assert_eq!((index.mode, sample.finger[2].faults), (mode::TRACKING, 0), "not latched; middle is healthy");
 
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "duration_s = 60.0\n[[fault]]\nat_s = 0.0\nkind = \"k3_stuck\"\n").unwrap();

@@ -192,11 +192,26 @@ fn a_valve_that_moves_no_air_is_found_and_latched_or_only_reported() {
     let mut client = VirtualClient::new(1);
     client.set_angle(&mut reported, "index", 30.0, 1, 0);
     client.set_angle(&mut reported, "middle", 30.0, 1, 0);
+    let found = reported
+        .run_until(1.0, |s| s.finger[index].faults & fault::K1_NO_FLOW != 0)
+        .expect("K1 moving no air reported");
+    let f = reported.latest().finger[index];
+    assert!(f.mode == mode::TRACKING && f.k1 == 1 && f.p_meas_kpa < 1.0, "asks for air that never comes: {f:?}");
+    // K1 open as long as the model allows to reach the pressure limit, and no rise seen: the fill
+    // guard shuts K1 (a sensor stuck low would look the same), which the diagnosis's latch does not
+    // change.
+    let shut = reported
+        .run_until(1.0, |s| s.finger[index].faults & fault::FILL_UNSEEN != 0 && s.finger[index].k1 == 0)
+        .expect("the fill guard shuts K1");
+    eprintln!(
+        "K1 moving no air, not latched: reported after {:.1} ms, K1 shut {:.1} ms later",
+        found * 1e3,
+        shut * 1e3
+    );
     reported.run(1.0);
     let sample = reported.latest();
     let (index, middle) = (&sample.finger[index], &sample.finger[reported.finger("middle")]);
-    assert_ne!(index.faults & fault::K1_NO_FLOW, 0, "reported: {}", fault::describe(index.faults));
-    assert!(index.mode == mode::TRACKING && index.k1 == 1 && index.p_meas_kpa < 1.0, "asks for air that never comes");
+    assert!(index.mode == mode::TRACKING && index.k1 == 0, "not latched, K1 shut: {index:?}");
     assert_eq!((middle.mode, middle.faults), (mode::TRACKING, 0), "middle is healthy");
     assert!((middle.theta_true_deg - 30.0).abs() < 0.3, "middle at {}°", middle.theta_true_deg);
 }
@@ -234,4 +249,56 @@ fn a_fault_shows_in_the_status_the_log_and_an_event_at_once_whatever_the_decimat
         daemon.cycle_late(0);
     }
     assert!(matches!(daemon.reports().last(), Some(Report::Faults { flags: 0, .. })), "{:?}", daemon.reports());
+}
+
+/// The highest true pressure of `finger` over `seconds`, kPa.
+fn highest_true_pressure_kpa(daemon: &mut VirtualDaemon, finger: usize, seconds: f64) -> f64 {
+    let mut highest = f64::MIN;
+    let end_ns = daemon.now_ns() + (seconds * 1e9) as u64;
+    while daemon.now_ns() < end_ns {
+        daemon.cycle_late(0);
+        highest = highest.max(daemon.true_pressure_kpa(finger));
+    }
+    highest
+}
+
+#[test]
+fn the_pressure_never_passes_its_limit_for_lack_of_a_reading() {
+    let offset = |kpa: f64| PlantFault::SensorOffset { offset_pa: kpa * 1e3 };
+    // (what, the angle held, the sensor's failure at 1 s, a step after it, the diagnosis latches,
+    // the fault that must name it). An offset within the reading check's reach (5 kPa, 12 σ of the
+    // noise, and twice what the valves can move the pressure in each period since the last new
+    // reading) passes for motion: the chamber is over-filled by at most that offset.
+    let cases = [
+        ("an offset of -25 kPa holding 85° (within reach)", 85.0, offset(-25.0), None, true, 0),
+        ("an offset of -50 kPa holding 85°", 85.0, offset(-50.0), None, true, fault::SENSOR_JUMP),
+        ("an offset of -100 kPa holding 85°", 85.0, offset(-100.0), None, true, fault::SENSOR_JUMP),
+        ("an offset of -300 kPa holding 30° (it reads 0)", 30.0, offset(-300.0), None, true, fault::SENSOR_JUMP),
+        ("an offset of -100 kPa, findings not latched", 85.0, offset(-100.0), None, false, fault::SENSOR_JUMP),
+        ("stuck at 10°, then a step to 85°", 10.0, PlantFault::SensorStuck, Some(85.0), true, fault::K1_NO_FLOW),
+        ("the same, findings not latched", 10.0, PlantFault::SensorStuck, Some(85.0), false, fault::FILL_UNSEEN),
+    ];
+    for (what, held_deg, failure, step_deg, latch, cause) in cases {
+        let mut config = sim();
+        config.fingers[1].diagnosis.latch = latch;
+        let limit_kpa = config.fingers[1].limits.max_pressure_kpa;
+        let mut daemon = VirtualDaemon::new(&config, &[(1.0, 1, PlantEvent::Fault(failure))]);
+        let mut client = VirtualClient::new(1);
+        client.set_angle(&mut daemon, "index", held_deg, 1, 0);
+        let mut highest_kpa = highest_true_pressure_kpa(&mut daemon, 1, 1.2);
+        if let Some(step_deg) = step_deg {
+            client.set_angle(&mut daemon, "index", step_deg, 1, 0);
+        }
+        highest_kpa = highest_kpa.max(highest_true_pressure_kpa(&mut daemon, 1, 2.0));
+        let finger = daemon.status().finger[1];
+        eprintln!(
+            "{what}: the true pressure at most {highest_kpa:.1} kPa (limit {limit_kpa}); {}",
+            fault::describe(finger.faults)
+        );
+        assert!(highest_kpa <= 1.05 * limit_kpa, "{what}: {highest_kpa} kPa");
+        if cause != 0 {
+            assert_ne!(finger.faults & cause, 0, "{what}: {}", fault::describe(finger.faults));
+        }
+        assert_eq!(finger.faults & fault::K2_STUCK_OPEN, 0, "{what}: misnamed: {}", fault::describe(finger.faults));
+    }
 }

@@ -270,6 +270,13 @@ bitflags::bitflags! {
         const LEAK_WARNING = 1 << 15;
         /// The estimated leak is above the finger's `diagnosis.leak_fault`.
         const LEAK = 1 << 16;
+        /// K1 stayed open as long as the model allows for the chamber to reach the pressure limit,
+        /// and the reading did not rise with it: the sensor reads low (stuck, or off), K1 is stuck
+        /// closed, or the supply is gone. K1 stays shut until cleared.
+        const FILL_UNSEEN = 1 << 17;
+        /// Why the sensor was invalid (set with `SENSOR_INVALID`): its reading jumped further than
+        /// the valves can move the pressure, and stayed there (an offset, a broken wire read as 0).
+        const SENSOR_JUMP = 1 << 18;
     }
 }
 
@@ -294,6 +301,8 @@ pub mod fault {
     pub const K2_STUCK_OPEN: u32 = Faults::K2_STUCK_OPEN.bits();
     pub const LEAK_WARNING: u32 = Faults::LEAK_WARNING.bits();
     pub const LEAK: u32 = Faults::LEAK.bits();
+    pub const FILL_UNSEEN: u32 = Faults::FILL_UNSEEN.bits();
+    pub const SENSOR_JUMP: u32 = Faults::SENSOR_JUMP.bits();
 
     /// The faults that hold a finger at its safe action until cleared (the others report a
     /// moment: a pressure above the limit, a lease that ended, a leak worth a warning).
@@ -303,10 +312,11 @@ pub mod fault {
     /// chamber pressurised): `clear-fault` clears them and the diagnosis tests again, latching
     /// them anew within its detection time if their cause remains. The others stay latched while
     /// their cause shows.
-    pub const RETESTED: u32 = LOOP_STALLED | VALVE_WRITE_FAILED | K1_NO_FLOW | SUPPLY_LOST | K2_STUCK_OPEN | LEAK;
+    pub const RETESTED: u32 =
+        LOOP_STALLED | VALVE_WRITE_FAILED | K1_NO_FLOW | SUPPLY_LOST | K2_STUCK_OPEN | LEAK | FILL_UNSEEN | SENSOR_JUMP;
 
     /// Each bit and its name, for logs and tools.
-    pub const NAMES: [(u32, &str); 17] = [
+    pub const NAMES: [(u32, &str); 19] = [
         (SENSOR_INVALID, "sensor invalid"),
         (OVER_PRESSURE, "over pressure"),
         (LEASE_EXPIRED, "lease expired"),
@@ -324,6 +334,8 @@ pub mod fault {
         (K2_STUCK_OPEN, "K2 stuck open (or a tube off)"),
         (LEAK_WARNING, "leak above leak_warn"),
         (LEAK, "leak above leak_fault"),
+        (FILL_UNSEEN, "fill unseen (sensor reading low or stuck, K1 stuck closed, or no supply)"),
+        (SENSOR_JUMP, "sensor reading jumped"),
     ];
 
     /// The names of the bits set in `flags`, joined by ", ".

@@ -262,6 +262,11 @@ impl Diagnosis {
         self.late = true;
     }
 
+    /// The next step's reading is not to be believed (`reading_check`): no evidence either.
+    pub fn suspect_reading(&mut self) {
+        self.late = true;
+    }
+
     /// One period: the measured gauge pressure (Pa), the command issued this period, and what is
     /// known of the valves (delay, opening lag, gains, noise).
     pub fn step(&mut self, measured_pa: f64, issued: ValveCommand, known: &LearnedValves) -> Findings {

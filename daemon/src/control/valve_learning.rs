@@ -48,7 +48,7 @@ const SWALLOWED_RATIO: f64 = 0.3;
 /// Periods of margin, beyond the believed delay, before an opening's effect counts as complete.
 const COMPLETION_MARGIN: usize = 6;
 /// Gain estimates are kept within these bounds (true over model flow).
-const GAIN_LIMITS: (f64, f64) = (0.25, 4.0);
+pub const GAIN_LIMITS: (f64, f64) = (0.25, 4.0);
 
 /// The longest opening lag the second bank considers, periods.
 const MAX_OPENING_LAG: usize = 40;

@@ -1,7 +1,9 @@
 //! Turns a desired valve command (or a demanded pressure rate) into what the valves are told: a deadband
 //! on the flow so that the loop can hold, a minimum on-time so that no pulse is shorter than the
 //! valve can make, pulses that aim where the reference is going (so that a train of them straddles a
-//! moving reference), a budget of openings per valve (valve life), and counters of valve openings.
+//! moving reference), a budget of openings per valve (valve life), a bar on K1 that the
+//! over-pressure guard sets (it closes K1 at once, minimum on-time or not), and counters of valve
+//! openings.
 
 use crate::interface::ValveCommand;
 
@@ -50,6 +52,8 @@ pub struct ValveRealiser {
     /// Openings each valve may still make now (K1, K2).
     tokens: [f64; 2],
     tokens_per_period: f64,
+    /// K1 may not be open (`fill_guard`).
+    fill_barred: bool,
 }
 
 impl ValveRealiser {
@@ -65,6 +69,7 @@ impl ValveRealiser {
             pacing,
             tokens: [pacing.burst; 2],
             tokens_per_period: pacing.openings_per_s * period_s,
+            fill_barred: false,
         }
     }
 
@@ -120,8 +125,17 @@ impl ValveRealiser {
         if reversing && resting { band.reverse_pa.max(open) } else { open }
     }
 
+    /// Bars K1 from the coming periods (`true`) or lets it open again: a barred K1 closes at once.
+    pub fn bar_fill(&mut self, barred: bool) {
+        self.fill_barred = barred;
+    }
+
     /// Applies a desired command, keeping an open valve open until its minimum on-time has passed.
     pub fn apply(&mut self, desired: ValveCommand) -> ValveCommand {
+        if self.fill_barred && (desired == ValveCommand::Fill || self.command == ValveCommand::Fill) {
+            let desired = if desired == ValveCommand::Fill { ValveCommand::Hold } else { desired };
+            return self.force(desired);
+        }
         self.refill();
         let held_open = self.command != ValveCommand::Hold && self.periods_in_command < self.min_on_periods;
         if desired == self.command || held_open {

@@ -1,5 +1,6 @@
 //! The supervisor thread: watches the loop's heartbeat, and when the loop stops cycling for
-//! `loop.stall_ms` brings the valves to their shutdown values from its own thread (the backend's
+//! `loop.stall_ms`, or while a K1 is open past the time its finger takes to reach the pressure
+//! limit at the fastest believable fill, brings the valves to their shutdown values from its own thread (the backend's
 //! emergency stop), counts a trip (the loop latches it on every finger, the comms thread reports
 //! it) and logs it. Under systemd (`Type=notify`, `WatchdogSec=`) it pings the watchdog only while
 //! the loop cycles, so that a hung daemon is killed and restarted.
@@ -11,6 +12,9 @@ use std::time::Duration;
 use crate::interface::EmergencyStop;
 use crate::rt::clock::{Clock, MonotonicClock};
 use crate::rt::stall_watch::{Check, Heartbeat, StallWatch};
+
+/// How often the supervisor checks the heartbeat.
+const CHECK_INTERVAL: Duration = Duration::from_millis(1);
 
 /// Watches one loop until `stop` is raised.
 pub struct Supervisor {
@@ -31,30 +35,31 @@ impl Supervisor {
         let mut watch = StallWatch::new(self.stall.as_nanos() as u64);
         let mut watchdog_usec = 0;
         let watchdog = sd_notify::watchdog_enabled(false, &mut watchdog_usec);
-        // Checks at a quarter of the stall time, and at least twice per watchdog interval.
-        let mut interval = self.stall / 4;
-        if watchdog {
-            interval = interval.min(Duration::from_micros(watchdog_usec / 2));
-        }
-        let interval = interval.max(Duration::from_millis(1));
+        // The watchdog is pinged twice per interval while the loop cycles.
+        let ping_ns = watchdog_usec.saturating_mul(1000) / 2;
+        let mut pinged_ns = 0;
         loop {
-            std::thread::sleep(interval);
+            // Far more often than the stall time needs: a K1 may open any time, and its fill
+            // deadline is short near the limit.
+            std::thread::sleep(CHECK_INTERVAL);
             // A loop told to stop stops cycling on purpose.
             if self.stop.load(Ordering::Relaxed) {
                 break;
             }
-            match watch.check(clock.now_ns(), self.heartbeat.cycles()) {
+            let now_ns = clock.now_ns();
+            match watch.check(now_ns, self.heartbeat.cycles(), self.heartbeat.fill_deadline_ns()) {
                 Check::Cycling => {
-                    if watchdog {
+                    if watchdog && now_ns.saturating_sub(pinged_ns) >= ping_ns {
                         let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
+                        pinged_ns = now_ns;
                     }
                 }
                 Check::Stalled => {
                     self.emergency.stop_valves();
                     self.heartbeat.trip();
                     tracing::error!(
-                        "the loop has not cycled for {} ms (at cycle {}): valves set to their shutdown values; \
-                         every finger is faulted (loop stalled) until cleared",
+                        "the loop has not cycled for {} ms, or with a K1 open past its fill deadline (at cycle {}): \
+                         valves set to their shutdown values; every finger is faulted (loop stalled) until cleared",
                         self.stall.as_millis(),
                         self.heartbeat.cycles()
                     );

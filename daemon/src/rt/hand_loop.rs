@@ -237,6 +237,7 @@ impl<B: Backend + Truth> HandLoop<B> {
             finger: [FingerTelemetry::default(); MAX_FINGERS],
         });
         let state = self.state.input_buffer_mut();
+        let mut fill_s = f64::INFINITY;
         for (i, slot) in self.fingers.iter_mut().enumerate() {
             let sensor_faults = match read {
                 Ok(()) => self.backend.faults(i),
@@ -245,6 +246,9 @@ impl<B: Backend + Truth> HandLoop<B> {
             slot.controller.elapsed(elapsed_s);
             let (command, report) = slot.cycle(now_ns, self.measured[i], sensor_faults);
             self.valves[i] = command;
+            if command == ValveCommand::Fill {
+                fill_s = fill_s.min(slot.controller.fill_seconds_to_limit().unwrap_or(f64::INFINITY));
+            }
             state[i] = FingerState {
                 mode: report.mode,
                 faults: report.faults,
@@ -270,6 +274,9 @@ impl<B: Backend + Truth> HandLoop<B> {
             }
         }
         self.state.publish();
+        // The supervisor's deadline while a K1 is open (0: none).
+        let deadline_ns = if fill_s.is_finite() { now_ns.saturating_add((fill_s * 1e9) as u64).max(1) } else { 0 };
+        self.heartbeat.set_fill_deadline(deadline_ns);
         if let Some(sample) = sample
             && self.telemetry.push(sample).is_err()
         {
@@ -342,7 +349,7 @@ impl FingerSlot {
         let mut flags = self.latched | found;
         match out.safety {
             Override::InvalidMeasurement => {
-                let sensor = Faults::SENSOR_INVALID | sensor_faults;
+                let sensor = Faults::SENSOR_INVALID | sensor_faults | (found & Faults::SENSOR_JUMP);
                 self.latch(sensor);
                 flags |= sensor;
             }

@@ -205,15 +205,18 @@ fn a_sensor_fault_vents_its_finger_on_the_lines() {
         hand.cycle(clock.now_ns(), 5e-4, LoopTiming::default());
         std::thread::sleep(Duration::from_micros(500));
     };
-    // The sensor reads 0 kPa however long K1 stays open: the controller fills. From the second
-    // cycle on (the first plans the move), a cycle allocates nothing.
+    // The sensor reads 0 kPa: the controller fills (until K1 has been open as long as the model
+    // allows to reach the pressure limit: then the fill guard shuts it, fill unseen). From the
+    // second cycle on (the first plans the move), a cycle allocates nothing.
     cycle(&mut hand);
     let before = allocations();
-    for _ in 0..200 {
+    for k in 0..200 {
         cycle(&mut hand);
+        if k == 20 {
+            assert_eq!((lines[0].value(), lines[1].value()), (1, 0), "thumb filling");
+        }
     }
     assert_eq!(allocations() - before, 0, "allocations in 200 hardware loop cycles");
-    assert_eq!((lines[0].value(), lines[1].value()), (1, 0), "thumb filling");
     SpiAdcSim::set_failing(true);
     let mut last = None;
     wait_for("the fault", || {

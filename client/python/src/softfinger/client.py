@@ -85,6 +85,8 @@ FAULT_NAMES = {
     1 << 14: "K2 stuck open (or a tube off)",
     1 << 15: "leak above leak_warn",
     1 << 16: "leak above leak_fault",
+    1 << 17: "fill unseen (sensor reading low or stuck, K1 stuck closed, or no supply)",
+    1 << 18: "sensor reading jumped",
 }
 LEASE_EXPIRED = 1 << 2
 
