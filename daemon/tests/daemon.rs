@@ -132,7 +132,11 @@ fn a_scenario_s_faults_play_on_the_running_daemon() {
     let sample = hold_until(&latched, &telemetry, 50, "index faulted and vented", |s| {
         s.finger[1].mode == mode::FAULTED && (s.finger[1].k1, s.finger[1].k2) == (0, 1)
     });
-    assert_ne!(sample.finger[1].faults & softfinger_shared::fault::K1_NO_FLOW, 0, "{:?}", sample.finger[1]);
+    // K1 moving no air, or (a loop that often wakes late, under an emulator, gives the diagnosis
+    // no evidence from its late periods, while the fill guard counts them) its fill unseen; which
+    // comes first in time is asserted in virtual time (`virtual_time.rs`).
+    let named = softfinger_shared::fault::K1_NO_FLOW | softfinger_shared::fault::FILL_UNSEEN;
+    assert_ne!(sample.finger[1].faults & named, 0, "{:?}", sample.finger[1]);
     let deadline = Instant::now() + Duration::from_secs(2);
     let mut seen = Vec::new();
     while !seen.contains(&softfinger_shared::event::FAULT) && Instant::now() < deadline {

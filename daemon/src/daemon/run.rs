@@ -226,7 +226,6 @@ fn serve<B: Backend + Truth + Send + 'static, C: Clock + Clone + Send + 'static>
     }
     .spawn()
     .map_err(thread("supervisor"))?;
-    supervisor::notify_ready();
     if config.control_loop.comms_priority > 0 {
         // This thread serves the clients from here on; the threads it started keep the normal
         // scheduler.

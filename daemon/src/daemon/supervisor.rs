@@ -2,8 +2,9 @@
 //! `loop.stall_ms`, or while a K1 is open past the time its finger takes to reach the pressure
 //! limit at the fastest believable fill, brings the valves to their shutdown values from its own thread (the backend's
 //! emergency stop), counts a trip (the loop latches it on every finger, the comms thread reports
-//! it) and logs it. Under systemd (`Type=notify`, `WatchdogSec=`) it pings the watchdog only while
-//! the loop cycles, so that a hung daemon is killed and restarted.
+//! it) and logs it. Under systemd (`Type=notify`, `WatchdogSec=`) it says the daemon is ready as
+//! it starts, then pings the watchdog only while the loop cycles, so that a hung daemon is killed
+//! and restarted.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -35,6 +36,9 @@ impl Supervisor {
         let mut watch = StallWatch::new(self.stall.as_nanos() as u64);
         let mut watchdog_usec = 0;
         let watchdog = sd_notify::watchdog_enabled(false, &mut watchdog_usec);
+        // The daemon serves once its supervisor watches: READY=1 first, from this thread, so that
+        // no watchdog ping comes before it.
+        notify_ready();
         // The watchdog is pinged twice per interval while the loop cycles.
         let ping_ns = watchdog_usec.saturating_mul(1000) / 2;
         let mut pinged_ns = 0;
@@ -71,7 +75,7 @@ impl Supervisor {
 }
 
 /// Tells systemd (when it started the daemon with `Type=notify`) that the daemon serves.
-pub fn notify_ready() {
+fn notify_ready() {
     let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Ready]);
 }
 
