@@ -2,11 +2,13 @@
 //! for an air valve): an opening of K1 lasts at most as long as the model says the chamber takes to
 //! reach the pressure limit from the reading at the opening's start (a reading below 0 counts as 0),
 //! with K1 flowing `FLOW_MARGIN` times what the model says at each pressure on the way (at K1's
-//! learned gain, or the model's if that is lower), and flowing from the first period (its believed
+//! learned gain, or the model's if that is higher), and flowing from the first period (its believed
 //! delay is not counted): the guard integrates that fastest believable fill along the opening.
-//! When the budget is spent K1 closes whatever the law asks, and the opening is judged: a reading that rose
-//! by less than `SEEN_RATIO` of what the model's K1 filled past its delay means that the fill went
-//! unseen (a sensor that reads low or stuck, or no supply), and K1 stays shut until `restart`.
+//! When the budget is spent K1 closes whatever the law asks, and the opening is judged: a reading
+//! that rose by less than `SEEN_RATIO` of what the model's K1 (at its learned gain) filled past its
+//! delay means that the fill went unseen (a sensor that reads low or stuck, K1 stuck closed, or no
+//! supply), and K1 stays shut until `restart`, or until a later reading shows that rise after all. For a loop that stalls with K1 open, the guard also
+//! tells how long the model's K1 takes to the limit (`seconds_to_limit`), the supervisor's deadline.
 //! Plain numbers, no allocation, no clock: time is counted in control periods.
 
 use softfinger_shared::Faults;
@@ -34,16 +36,19 @@ pub struct FillGuard {
     b_hat: f64,
     limit_pa: f64,
     period_s: f64,
-    /// The opening under way: the periods it has lasted, the pressure the fastest believable fill
-    /// would have reached and its gain, the reading at its start, and the model's pressure and
-    /// fill since (at the learned gain, past the delay).
+    /// The opening under way: the periods it has lasted and the reading at its start;
     open_periods: u32,
-    fastest_pa: f64,
-    fastest_gain: f64,
     start_pa: f64,
+    /// K1's learned gain, or the model's (1) if that is higher, and the pressure K1 flowing that
+    /// much, and `FLOW_MARGIN` times as much, would have reached from the first period;
+    model_gain: f64,
+    model_pa: f64,
+    fastest_pa: f64,
+    /// the pressure the model's K1 at its learned gain would have reached past its delay, and
+    /// what it filled meanwhile.
     predicted_pa: f64,
     filled_pa: f64,
-    /// A fill went unseen: K1 stays shut.
+    /// A fill went unseen (so far): K1 stays shut.
     unseen: bool,
     /// The periods the coming step covers.
     step_periods: f64,
@@ -59,9 +64,10 @@ impl FillGuard {
             limit_pa,
             period_s,
             open_periods: 0,
-            fastest_pa: 0.0,
-            fastest_gain: 0.0,
             start_pa: 0.0,
+            model_gain: 1.0,
+            model_pa: 0.0,
+            fastest_pa: 0.0,
             predicted_pa: 0.0,
             filled_pa: 0.0,
             unseen: false,
@@ -76,18 +82,24 @@ impl FillGuard {
             && (self.open_periods == 0 || self.fastest_pa + self.fastest_step_pa(self.fastest_pa) <= self.limit_pa)
     }
 
-    /// While K1 is open, how long the fastest believable fill takes from where it is to the limit,
-    /// at least, s (at its present rate, which only falls as the chamber fills); None while K1 is
-    /// closed, or when that fill would never reach the limit.
+    /// While K1 is open, how long the model's K1 (at its learned gain, or the model's if higher)
+    /// takes from where it has filled the chamber to the limit, at least, s (at its present rate,
+    /// which only falls as the chamber fills): the deadline of a loop that stalls with K1 open. (A
+    /// loop that cycles closes K1 sooner, at the fastest believable fill.) None while K1 is
+    /// closed, or when the model's fill would never reach the limit.
     pub fn seconds_to_limit(&self) -> Option<f64> {
-        let rate_pa_per_s = self.fastest_step_pa(self.fastest_pa) / self.period_s;
-        (self.open_periods > 0 && rate_pa_per_s > 0.0)
-            .then(|| (self.limit_pa - self.fastest_pa).max(0.0) / rate_pa_per_s)
+        let rate_pa_per_s = self.step_pa(self.model_gain, self.model_pa) / self.period_s;
+        (self.open_periods > 0 && rate_pa_per_s > 0.0).then(|| (self.limit_pa - self.model_pa).max(0.0) / rate_pa_per_s)
     }
 
     /// What the fastest believable fill adds in a period at `pressure_pa`, Pa.
     fn fastest_step_pa(&self, pressure_pa: f64) -> f64 {
-        self.fastest_gain * self.b_hat * self.valves.flow(ValveCommand::Fill, pressure_pa) * self.period_s
+        self.step_pa(FLOW_MARGIN * self.model_gain, pressure_pa)
+    }
+
+    /// What K1 flowing `gain` times the model adds in a period at `pressure_pa`, Pa.
+    fn step_pa(&self, gain: f64, pressure_pa: f64) -> f64 {
+        gain * self.b_hat * self.valves.flow(ValveCommand::Fill, pressure_pa) * self.period_s
     }
 
     /// The coming step covers this many periods (more than one after a late wake-up: K1 stayed
@@ -105,18 +117,23 @@ impl FillGuard {
     /// The period's reading (gauge Pa, finite) and the command issued for it; what the guard finds.
     pub fn step(&mut self, measured_pa: f64, issued: ValveCommand, known: &LearnedValves) -> Faults {
         let gain = known.gain[0];
+        if self.unseen && measured_pa - self.start_pa >= SEEN_RATIO * self.filled_pa {
+            // The fill shows after all, late (a sensor whose conversions stalled): K1 may open again.
+            self.unseen = false;
+        }
         if issued == ValveCommand::Fill {
             if self.open_periods == 0 {
                 let start_pa = measured_pa.max(0.0);
-                (self.start_pa, self.fastest_pa, self.predicted_pa, self.filled_pa) =
-                    (start_pa, start_pa, start_pa, 0.0);
-                self.fastest_gain = FLOW_MARGIN * gain.max(1.0);
+                (self.start_pa, self.fastest_pa, self.model_pa, self.predicted_pa, self.filled_pa) =
+                    (start_pa, start_pa, start_pa, start_pa, 0.0);
+                self.model_gain = gain.max(1.0);
             }
             self.open_periods += 1;
-            // Over a late wake-up's periods at the flow of the first: more than the fastest fill.
+            // Over a late wake-up's periods at the flow of the first: more than the fill was.
             self.fastest_pa += self.step_periods * self.fastest_step_pa(self.fastest_pa);
+            self.model_pa += self.step_periods * self.step_pa(self.model_gain, self.model_pa);
             if self.open_periods as usize > known.delay_periods {
-                let fill = self.b_hat * gain * self.valves.flow(ValveCommand::Fill, self.predicted_pa) * self.period_s;
+                let fill = self.step_pa(gain, self.predicted_pa);
                 self.predicted_pa += fill;
                 self.filled_pa += fill;
             }
@@ -182,6 +199,16 @@ mod tests {
         assert!(!g.fill_allowed(), "K1 shut");
         g.restart();
         assert!(g.fill_allowed(), "cleared");
+    }
+
+    #[test]
+    fn a_fill_that_shows_late_lets_k1_open_again() {
+        let mut g = guard();
+        let (_, found) = open_until_barred(&mut g, |_| 20e3);
+        assert_eq!(found, Faults::FILL_UNSEEN, "the conversions stalled");
+        assert_eq!(g.step(20e3, ValveCommand::Hold, &known()), Faults::FILL_UNSEEN, "still no rise");
+        assert_eq!(g.step(150e3, ValveCommand::Hold, &known()), Faults::empty(), "the rise shows");
+        assert!(g.fill_allowed());
     }
 
     #[test]

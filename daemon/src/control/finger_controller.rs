@@ -165,8 +165,8 @@ impl FingerController {
         &self.map
     }
 
-    /// While K1 is open, how long the chamber takes to reach the limit at the fastest believable
-    /// fill, at least, s (`FillGuard::seconds_to_limit`).
+    /// While K1 is open, how long the chamber takes to reach the limit at the model's fill, at
+    /// least, s: a stalled loop's deadline (`FillGuard::seconds_to_limit`).
     pub fn fill_seconds_to_limit(&self) -> Option<f64> {
         self.guard.seconds_to_limit()
     }

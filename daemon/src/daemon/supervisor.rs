@@ -1,8 +1,8 @@
 //! The supervisor thread: watches the loop's heartbeat, and when the loop stops cycling for
 //! `loop.stall_ms`, or while a K1 is open past the time its finger takes to reach the pressure
-//! limit at the fastest believable fill, brings the valves to their shutdown values from its own thread (the backend's
-//! emergency stop), counts a trip (the loop latches it on every finger, the comms thread reports
-//! it) and logs it. Under systemd (`Type=notify`, `WatchdogSec=`) it says the daemon is ready as
+//! limit at the model's fill, brings the valves to their shutdown values from its own thread (the
+//! backend's emergency stop), counts a trip (the loop latches it on every finger, the comms thread
+//! reports it) and logs it. Under systemd (`Type=notify`, `WatchdogSec=`) it says the daemon is ready as
 //! it starts, then pings the watchdog only while the loop cycles, so that a hung daemon is killed
 //! and restarted.
 

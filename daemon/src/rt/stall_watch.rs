@@ -1,5 +1,5 @@
 //! Whether the loop still cycles: the loop thread publishes its cycle count and, while a K1 is
-//! open, the time by which the fastest believable fill reaches its finger's pressure limit (two
+//! open, the time by which the model's fill reaches its finger's pressure limit (two
 //! relaxed atomic stores per cycle, nothing else), and a supervising thread decides from them, with
 //! its own clock, when the loop has stalled: when it has not cycled for the stall time, or since
 //! that fill deadline passed. A stall trips once: the supervisor then brings the valves to their
@@ -30,7 +30,7 @@ impl Heartbeat {
     }
 
     /// The loop thread, once per cycle: the time by which an open K1 fills its finger to the limit
-    /// at the fastest believable flow (0: no K1 open).
+    /// at the model's flow (`FillGuard::seconds_to_limit`; 0: no K1 open).
     pub fn set_fill_deadline(&self, deadline_ns: u64) {
         self.fill_deadline_ns.store(deadline_ns, Ordering::Relaxed);
     }
