@@ -508,15 +508,10 @@ impl Diagnosis {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::valve_flow::IsoValve;
+    use crate::model::valve_flow::test_valves as valves;
 
     const H: f64 = 2e-4;
     const B_HAT: f64 = 3.0e10;
-
-    fn valves() -> ValvePair {
-        let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
-        ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 }
-    }
 
     fn known() -> LearnedValves {
         LearnedValves { delay_periods: 5, gain: [1.0; 2], min_on_periods: 5, opening_lag_periods: 0, noise_pa: 300.0 }

@@ -154,16 +154,14 @@ impl FillGuard {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::valve_flow::IsoValve;
+    use crate::model::valve_flow::test_valves;
 
     const H: f64 = 2e-4;
     const B_HAT: f64 = 3.0e10;
     const LIMIT_PA: f64 = 300e3;
 
     fn guard() -> FillGuard {
-        let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
-        let valves = ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 };
-        FillGuard::new(valves, B_HAT, LIMIT_PA, H)
+        FillGuard::new(test_valves(), B_HAT, LIMIT_PA, H)
     }
 
     fn known() -> LearnedValves {

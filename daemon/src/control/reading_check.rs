@@ -117,16 +117,14 @@ impl ReadingCheck {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::valve_flow::IsoValve;
+    use crate::model::valve_flow::test_valves;
 
     const H: f64 = 2e-4;
     const B_HAT: f64 = 3.0e10;
     const NOISE_PA: f64 = 300.0;
 
     fn check() -> ReadingCheck {
-        let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
-        let valves = ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 };
-        ReadingCheck::new(valves, B_HAT, 300e3, H)
+        ReadingCheck::new(test_valves(), B_HAT, 300e3, H)
     }
 
     #[test]

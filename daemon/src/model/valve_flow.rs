@@ -74,6 +74,14 @@ impl ValvePair {
     }
 }
 
+/// The valves of the unit tests: K1 and K2 alike (C = 1e-10 m³/(s·Pa), b = 0.3), a 380 kPa supply
+/// at 297 K.
+#[cfg(test)]
+pub fn test_valves() -> ValvePair {
+    let valve = IsoValve { conductance: 1e-10, critical_ratio: 0.3 };
+    ValvePair { inlet: valve, outlet: valve, supply_pa: 380e3, temperature_k: 297.0 }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
