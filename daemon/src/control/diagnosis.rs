@@ -256,14 +256,10 @@ impl Diagnosis {
         (self.leak, self.fast) = (Balance::default(), Balance::default());
     }
 
-    /// The next step comes late (the loop woke up late): it is no evidence, nor are those until
-    /// the commands then in flight have surely arrived.
-    pub fn late_wake_up(&mut self) {
-        self.late = true;
-    }
-
-    /// The next step's reading is not to be believed (`reading_check`): no evidence either.
-    pub fn suspect_reading(&mut self) {
+    /// The next step is no evidence, nor are those until the commands then in flight have surely
+    /// arrived: it comes late (the loop woke up late), or its reading is not to be believed
+    /// (`reading_check`).
+    pub fn skip_next_step(&mut self) {
         self.late = true;
     }
 
@@ -548,7 +544,7 @@ mod tests {
         let mut found = None;
         for k in 0..periods {
             if late_every.is_some_and(|every| k % every == 0) {
-                d.late_wake_up();
+                d.skip_next_step();
             }
             let delivered = history.delivered(5, 0);
             history.push(command);

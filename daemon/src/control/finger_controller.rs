@@ -107,7 +107,7 @@ impl FingerController {
         self.reading.elapsed(periods);
         self.guard.elapsed(periods);
         if elapsed_s > LATE_WAKE_UP_PERIODS * self.period_s {
-            self.diagnosis.late_wake_up();
+            self.diagnosis.skip_next_step();
             if let PressureLaw::AsmcEso(law) = &mut self.law {
                 law.late_wake_up();
             }
@@ -131,7 +131,7 @@ impl FingerController {
         let noise_pa = self.valves_known().unwrap_or(self.valves_prior).noise_pa;
         let reading = self.reading.step(measured_pa, noise_pa);
         if reading != Reading::Believable {
-            self.diagnosis.suspect_reading();
+            self.diagnosis.skip_next_step();
         }
         reading
     }

@@ -41,7 +41,7 @@ pub enum Reading {
 pub struct ReadingCheck {
     /// What the model's valves move at most in a period, Pa.
     valve_step_pa: f64,
-    jump_periods: u32,
+    jump_readings: u32,
     last_believable_pa: Option<f64>,
     /// Periods since the last believable reading that was new (a late wake-up counts the periods
     /// it missed; so do the same reading again, an ADC that had no new conversion), and the
@@ -61,7 +61,7 @@ impl ReadingCheck {
         let vent = valves.flow(ValveCommand::Vent, limit_pa.max(valves.supply_pa));
         Self {
             valve_step_pa: GAIN_LIMITS.1 * b_hat * fill.max(vent) * period_s,
-            jump_periods: ((JUMP_S / period_s).ceil() as u32).max(JUMP_READINGS),
+            jump_readings: ((JUMP_S / period_s).ceil() as u32).max(JUMP_READINGS),
             last_believable_pa: None,
             since_believable: 0.0,
             suspect_readings: 0,
@@ -101,7 +101,7 @@ impl ReadingCheck {
             return Reading::Believable;
         }
         self.suspect_readings += 1;
-        if self.suspect_readings >= self.jump_periods {
+        if self.suspect_readings >= self.jump_readings {
             self.jumped = true;
             return Reading::Jumped;
         }
