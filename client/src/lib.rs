@@ -1,96 +1,41 @@
 //! The client library of fingerd: connect to a hand by instance, send setpoints and read the
-//! daemon's verdict, read the status and the telemetry.
+//! daemon's verdict, read the status and the telemetry, and notice a daemon that restarted or went
+//! (`Hand`); or only command it, taking no status or telemetry slot (`Commander`).
 
+mod error;
 pub mod json;
 
+use std::cell::Cell;
 use std::time::{Duration, Instant};
 
+pub use error::{ClientError, ipc};
+use error::{opening, port};
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use softfinger_shared::limits::{MAX_CLIENTS, MAX_CONFIG_CLIENTS, MAX_NODES, MAX_SUBSCRIBERS};
 pub use softfinger_shared::{
-    FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, event, refusal, service, setpoint_kind,
+    FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, UNBOUND_EPOCH, event, refusal, service,
+    setpoint_kind,
 };
-
-/// Why a client call failed.
-#[derive(Debug, thiserror::Error)]
-pub enum ClientError {
-    /// No daemon serves that instance.
-    #[error(
-        "no fingerd is running on instance {instance:?} (start one with `fingerd run --instance {instance}`; {detail})"
-    )]
-    NoDaemon { instance: String, detail: String },
-    /// A daemon is there, alive to the system, but publishes nothing: stopped (SIGSTOP) or hung.
-    #[error(
-        "fingerd on {instance:?} is not responding (its process is alive but publishes no status: stopped or hung?)"
-    )]
-    NotResponding { instance: String },
-    /// The daemon refused a setpoint, with its reason.
-    #[error("refused by fingerd (code {code}): {reason}")]
-    Refused { code: u8, reason: String },
-    /// The daemon restarted since this client connected: its commands are refused until it
-    /// connects again.
-    #[error("fingerd on {instance:?} restarted since this client connected: connect again")]
-    DaemonRestarted { instance: String },
-    /// No answer in time.
-    #[error("timed out waiting for {0}")]
-    Timeout(String),
-    /// Bad input to the library (a finger name, an instance name).
-    #[error("{0}")]
-    Input(String),
-    /// A file could not be written or read.
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: Box<dyn std::error::Error + Send + Sync>,
-    },
-    /// The thread that renews a lease could not be started.
-    #[error("starting the lease thread: {0}")]
-    LeaseThread(#[source] std::io::Error),
-    /// The thread that renews a lease ended before it started the stream.
-    #[error("the lease thread died at start")]
-    LeaseThreadDied,
-    /// An iceoryx2 failure, with the port or service it happened on.
-    #[error("iceoryx2 {what}: {source}")]
-    Ipc {
-        what: &'static str,
-        #[source]
-        source: Box<dyn std::error::Error + Send + Sync>,
-    },
-}
-
-impl ClientError {
-    /// A failure writing or reading `path`.
-    pub fn io(path: &std::path::Path) -> impl Fn(Box<dyn std::error::Error + Send + Sync>) -> Self + '_ {
-        move |source| Self::Io { path: path.display().to_string(), source }
-    }
-}
-
-/// An iceoryx2 failure on `what`.
-pub fn ipc<E: std::error::Error + Send + Sync + 'static>(what: &'static str) -> impl Fn(E) -> ClientError {
-    move |e| ClientError::Ipc { what, source: Box::new(e) }
-}
-
-/// A daemon's service that could not be opened: no daemon serves the instance.
-fn no_daemon<'a, E: std::fmt::Display>(instance: &'a str, service: &'a str) -> impl FnOnce(E) -> ClientError + 'a {
-    move |e| ClientError::NoDaemon { instance: instance.to_owned(), detail: format!("{service}: {e}") }
-}
 
 /// Opens one of the daemon's publish-subscribe services; a missing one means no daemon.
 fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
-    name: &str,
+    name: &'static str,
     instance: &str,
 ) -> Result<PortFactory<ipc::Service, T, ()>, ClientError> {
     let service_name = ServiceName::new(name).map_err(ipc("service name"))?;
-    node.service_builder(&service_name).publish_subscribe::<T>().open().map_err(no_daemon(instance, name))
+    node.service_builder(&service_name).publish_subscribe::<T>().open().map_err(opening(instance, name))
 }
 
 /// A connection to one hand.
 pub struct Hand {
     node: Node<ipc::Service>,
     status: Subscriber<ipc::Service, Status, ()>,
+    /// What the statuses received so far say of the daemon's life.
+    watch: DaemonWatch,
     /// The daemon's events, as wake-ups: a new status, a verdict. Every wait of this connection
     /// sleeps on it and looks again at what it waits for.
     wake: iceoryx2::port::listener::Listener<ipc::Service>,
@@ -116,6 +61,49 @@ const MISSED_WAKE_UP_BOUND: Duration = Duration::from_millis(100);
 /// Most verdicts kept that nobody has asked for yet.
 const MAX_UNCLAIMED: usize = 64;
 
+/// How long a daemon may publish no status (it publishes one every 100 ms) before a client looks
+/// whether its process still lives: a client notices a dead daemon within this and a look.
+const SILENCE_BEFORE_LOOKING: Duration = Duration::from_millis(250);
+/// How often a client whose daemon is silent looks for its process (a look lists the instance's
+/// iceoryx2 nodes).
+const LOOK_INTERVAL: Duration = Duration::from_millis(50);
+/// How long a daemon whose process lives may publish no status before its clients stop as from a
+/// hung daemon (a SIGSTOP, a stall).
+const SILENCE_BEFORE_GIVING_UP: Duration = Duration::from_secs(2);
+
+/// The daemon's life as the statuses tell it: when one last came with new cycles, its epoch, the
+/// latest status not yet returned by `Hand::status`.
+struct DaemonWatch {
+    heard: Cell<Instant>,
+    cycles: Cell<u64>,
+    epoch: Cell<u32>,
+    looked: Cell<Instant>,
+    unread: Cell<Option<Status>>,
+}
+
+impl DaemonWatch {
+    fn new() -> Self {
+        let now = Instant::now();
+        Self {
+            heard: Cell::new(now),
+            cycles: Cell::new(0),
+            epoch: Cell::new(0),
+            looked: Cell::new(now),
+            unread: Cell::new(None),
+        }
+    }
+
+    /// Takes a status in: a daemon that counted cycles since the last is alive.
+    fn saw(&self, status: &Status) {
+        if status.cycles != self.cycles.get() || status.epoch != self.epoch.get() {
+            self.heard.set(Instant::now());
+        }
+        self.cycles.set(status.cycles);
+        self.epoch.set(status.epoch);
+        self.unread.set(Some(*status));
+    }
+}
+
 /// The request-response client and the notifier that wakes the daemon.
 struct CommandPorts {
     client: iceoryx2::port::client::Client<ipc::Service, Setpoint, (), SetpointReply, ()>,
@@ -132,24 +120,36 @@ impl CommandPorts {
             .service_builder(&ServiceName::new(service::COMMAND).map_err(ipc("service name"))?)
             .request_response::<Setpoint, SetpointReply>()
             .open()
-            .map_err(no_daemon(instance, service::COMMAND))?
+            .map_err(opening(instance, service::COMMAND))?
             .client_builder()
             .create()
-            .map_err(ipc("command client"))?;
+            .map_err(port("command clients", MAX_CLIENTS, instance))?;
         let ready = node
             .service_builder(&ServiceName::new(service::COMMAND_READY).map_err(ipc("service name"))?)
             .event()
             .open()
-            .map_err(no_daemon(instance, service::COMMAND_READY))?
+            .map_err(opening(instance, service::COMMAND_READY))?
             .notifier_builder()
             .create()
-            .map_err(ipc("command notifier"))?;
+            .map_err(port("command notifiers", MAX_CLIENTS, instance))?;
         Ok(Self {
             client,
             ready,
             pending: std::collections::VecDeque::with_capacity(MAX_OUTSTANDING),
             answered: std::collections::VecDeque::with_capacity(MAX_UNCLAIMED),
         })
+    }
+
+    /// Sends `setpoint` (forgetting the verdict of the oldest command kept waiting if there are
+    /// `MAX_OUTSTANDING`) and wakes the daemon.
+    fn send(&mut self, setpoint: Setpoint) -> Result<(), ClientError> {
+        if self.pending.len() == MAX_OUTSTANDING {
+            self.pending.pop_front();
+        }
+        let pending = self.client.send_copy(setpoint).map_err(ipc("sending a command"))?;
+        self.pending.push_back((setpoint.sequence, pending));
+        self.ready.notify().map_err(ipc("waking the daemon"))?;
+        Ok(())
     }
 
     /// Moves every verdict that has arrived from `pending` to `answered`.
@@ -185,10 +185,10 @@ fn events_listener(
     node.service_builder(&ServiceName::new(service::EVENTS).map_err(ipc("service name"))?)
         .event()
         .open()
-        .map_err(no_daemon(instance, service::EVENTS))?
+        .map_err(opening(instance, service::EVENTS))?
         .listener_builder()
         .create()
-        .map_err(ipc("event listener"))
+        .map_err(port("event listeners", MAX_NODES, instance))
 }
 
 /// A verdict as the caller's result.
@@ -206,24 +206,62 @@ pub fn monotonic_ns() -> u64 {
         .map_or(0, |t| t.tv_sec() as u64 * 1_000_000_000 + t.tv_nsec() as u64)
 }
 
+/// A command to the daemon, stamped now; `value` as for `Hand::send`.
+fn setpoint(
+    finger: FingerName,
+    kind: u8,
+    value: f64,
+    priority: u8,
+    lease_ms: u32,
+    (client_id, sequence): (u64, u64),
+    epoch: u32,
+) -> Setpoint {
+    Setpoint {
+        version: PROTOCOL_VERSION,
+        kind,
+        priority,
+        lease_ms,
+        finger,
+        client_id,
+        sequence,
+        timestamp_ns: monotonic_ns(),
+        angle_deg: if kind == setpoint_kind::ANGLE { value } else { 0.0 },
+        pressure_kpa: if kind == setpoint_kind::PRESSURE { value } else { 0.0 },
+        epoch,
+        _reserved: 0,
+    }
+}
+
+/// A client's iceoryx2 node on `instance`.
+fn client_node(instance: &str) -> Result<Node<ipc::Service>, ClientError> {
+    let config = softfinger_shared::iceoryx_config(instance).map_err(|e| ClientError::Input(e.to_string()))?;
+    NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .config(&config)
+        .create::<ipc::Service>()
+        .map_err(error::node(instance))
+}
+
+/// A client id: the process and the clock's low bits, so that two connections of one process differ.
+fn new_client_id() -> u64 {
+    (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff)
+}
+
 impl Hand {
     /// Opens the services of the daemon serving `instance` and learns its epoch.
     pub fn connect(instance: &str) -> Result<Self, ClientError> {
-        let config = softfinger_shared::iceoryx_config(instance).map_err(|e| ClientError::Input(e.to_string()))?;
-        let node = NodeBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .config(&config)
-            .create::<ipc::Service>()
-            .map_err(ipc("node"))?;
-        let status = open::<Status>(&node, service::STATUS, instance)?
-            .subscriber_builder()
-            .create()
-            .map_err(ipc("status subscriber"))?;
+        let node = client_node(instance)?;
+        let status = open::<Status>(&node, service::STATUS, instance)?.subscriber_builder().create().map_err(port(
+            "status subscribers",
+            MAX_SUBSCRIBERS,
+            instance,
+        ))?;
         let wake = events_listener(&node, instance)?;
-        let client_id = (u64::from(std::process::id()) << 32) | (monotonic_ns() & 0xffff_ffff);
+        let client_id = new_client_id();
         let mut hand = Self {
             node,
             status,
+            watch: DaemonWatch::new(),
             wake,
             commands: None,
             client_id,
@@ -244,6 +282,7 @@ impl Hand {
         let mut first_cycles = None;
         loop {
             while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
+                self.watch.saw(&sample);
                 match first_cycles {
                     None => first_cycles = Some(sample.cycles),
                     Some(first) if sample.cycles > first => return Ok(sample.epoch),
@@ -285,7 +324,7 @@ impl Hand {
             .subscriber_builder()
             .buffer_size(1024)
             .create()
-            .map_err(ipc("telemetry subscriber"))
+            .map_err(port("telemetry subscribers", MAX_SUBSCRIBERS, &self.instance))
     }
 
     /// Opens the daemon's event service: wait for faults, status changes, restarts and shutdown
@@ -294,15 +333,20 @@ impl Hand {
         Ok(Events { listener: events_listener(&self.node, &self.instance)? })
     }
 
-    /// The latest status, waiting up to `timeout` for one.
+    /// Reads the statuses that have arrived into the watch.
+    fn read_statuses(&self) -> Result<(), ClientError> {
+        while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
+            self.watch.saw(&sample);
+        }
+        Ok(())
+    }
+
+    /// The latest status not returned before, waiting up to `timeout` for one.
     pub fn status(&self, timeout: Duration) -> Result<Status, ClientError> {
         let deadline = Instant::now() + timeout;
-        let mut latest = None;
         loop {
-            while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
-                latest = Some(*sample);
-            }
-            if let Some(status) = latest {
+            self.read_statuses()?;
+            if let Some(status) = self.watch.unread.take() {
                 return Ok(status);
             }
             if Instant::now() >= deadline {
@@ -312,9 +356,28 @@ impl Hand {
         }
     }
 
-    /// True if the latest status comes from another run of the daemon than this connection's.
-    pub fn daemon_restarted(&self) -> Result<bool, ClientError> {
-        Ok(self.status(Duration::from_millis(300))?.epoch != self.epoch)
+    /// Whether the daemon this connection was made to still serves: `DaemonRestarted` once a status
+    /// of another run came, `DaemonGone` once it has published nothing for
+    /// `SILENCE_BEFORE_LOOKING` and its process has ended, `NotResponding` once its process lives
+    /// but has published nothing for `SILENCE_BEFORE_GIVING_UP`. Costs a look at the statuses
+    /// received; streaming and recording clients call it as often as they like.
+    pub fn check_daemon(&self) -> Result<(), ClientError> {
+        self.read_statuses()?;
+        if self.watch.epoch.get() != self.epoch {
+            return Err(ClientError::DaemonRestarted { instance: self.instance.clone() });
+        }
+        let silent = self.watch.heard.get().elapsed();
+        if silent < SILENCE_BEFORE_LOOKING || self.watch.looked.get().elapsed() < LOOK_INTERVAL {
+            return Ok(());
+        }
+        self.watch.looked.set(Instant::now());
+        if softfinger_shared::live_daemons(self.node.config()) == 0 {
+            return Err(ClientError::DaemonGone { instance: self.instance.clone() });
+        }
+        if silent >= SILENCE_BEFORE_GIVING_UP {
+            return Err(ClientError::NotResponding { instance: self.instance.clone() });
+        }
+        Ok(())
     }
 
     /// The configuration the daemon runs with, every default written out, as TOML.
@@ -324,10 +387,10 @@ impl Hand {
             .service_builder(&ServiceName::new(service::CONFIG).map_err(ipc("service name"))?)
             .request_response::<softfinger_shared::ConfigRequest, softfinger_shared::ConfigText>()
             .open()
-            .map_err(no_daemon(&self.instance, service::CONFIG))?
+            .map_err(opening(&self.instance, service::CONFIG))?
             .client_builder()
             .create()
-            .map_err(ipc("config client"))?;
+            .map_err(port("configuration clients", MAX_CONFIG_CLIENTS, &self.instance))?;
         let request = softfinger_shared::ConfigRequest { version: PROTOCOL_VERSION, _reserved: [0; 6] };
         let pending = client.send_copy(request).map_err(ipc("asking for the configuration"))?;
         let deadline = Instant::now() + timeout;
@@ -367,28 +430,9 @@ impl Hand {
         let ports = self.command_ports()?;
         ports.collect()?;
         self.sequence += 1;
-        let setpoint = Setpoint {
-            version: PROTOCOL_VERSION,
-            kind,
-            priority,
-            lease_ms,
-            finger,
-            client_id: self.client_id,
-            sequence: self.sequence,
-            timestamp_ns: monotonic_ns(),
-            angle_deg: if kind == setpoint_kind::ANGLE { value } else { 0.0 },
-            pressure_kpa: if kind == setpoint_kind::PRESSURE { value } else { 0.0 },
-            epoch: self.epoch,
-            _reserved: 0,
-        };
         let sequence = self.sequence;
-        let ports = self.commands.as_mut().expect("opened above");
-        if ports.pending.len() == MAX_OUTSTANDING {
-            ports.pending.pop_front();
-        }
-        let pending = ports.client.send_copy(setpoint).map_err(ipc("sending a command"))?;
-        ports.pending.push_back((sequence, pending));
-        ports.ready.notify().map_err(ipc("waking the daemon"))?;
+        let setpoint = setpoint(finger, kind, value, priority, lease_ms, (self.client_id, sequence), self.epoch);
+        self.commands.as_mut().expect("opened above").send(setpoint)?;
         Ok(sequence)
     }
 
@@ -416,7 +460,7 @@ impl Hand {
     fn sleep_until_woken(&self, deadline: Instant) -> Result<(), ClientError> {
         let left = deadline.saturating_duration_since(Instant::now()).min(MISSED_WAKE_UP_BOUND);
         if !left.is_zero() {
-            self.wake.timed_wait(|_| {}, left).map_err(ipc("waiting for the daemon"))?;
+            interruptible(self.wake.timed_wait(|_| {}, left)).map_err(ipc("waiting for the daemon"))?;
         }
         Ok(())
     }
@@ -454,6 +498,82 @@ impl Hand {
     }
 }
 
+/// How long a `Commander` waits for a verdict before it looks whether the daemon lives.
+const COMMANDER_VERDICT_TIMEOUT: Duration = Duration::from_secs(1);
+/// How often a `Commander` looks for its verdict (it has no event listener to wake it).
+const COMMANDER_POLL: Duration = Duration::from_millis(1);
+
+/// A connection that only commands (`fingerctl set`, `vent`, `clear-fault`, `hold-pressure`): it
+/// takes no status, telemetry or event slot, so that a hand watched by as many observers as the
+/// daemon allows can still be commanded, vented above all. Its commands are for whichever run of
+/// the daemon answers them (`UNBOUND_EPOCH`) and so carry no lease: a client that streams or holds
+/// a finger under a lease watches the status, and is a `Hand`.
+pub struct Commander {
+    node: Node<ipc::Service>,
+    ports: CommandPorts,
+    client_id: u64,
+    sequence: u64,
+    instance: String,
+}
+
+impl Commander {
+    /// Opens the command ports of the daemon serving `instance`.
+    pub fn connect(instance: &str) -> Result<Self, ClientError> {
+        let node = client_node(instance)?;
+        let ports = CommandPorts::open(&node, instance)?;
+        if softfinger_shared::live_daemons(node.config()) == 0 {
+            return Err(ClientError::NoDaemon {
+                instance: instance.to_owned(),
+                detail: "its services exist but no daemon holds them (a killed daemon's leftovers?)".into(),
+            });
+        }
+        Ok(Self { node, ports, client_id: new_client_id(), sequence: 0, instance: instance.to_owned() })
+    }
+
+    /// Sends a command (`value` as for `Hand::send`) and waits for its verdict.
+    pub fn command(&mut self, finger: &str, kind: u8, value: f64, priority: u8) -> Result<(), ClientError> {
+        let finger = FingerName::new(finger).map_err(|e| ClientError::Input(e.to_string()))?;
+        self.command_named(finger, kind, value, priority)
+    }
+
+    /// Vents every finger of the hand (`FingerName::ALL`).
+    pub fn vent_all(&mut self) -> Result<(), ClientError> {
+        self.command_named(FingerName::ALL, setpoint_kind::VENT, 0.0, 255)
+    }
+
+    fn command_named(&mut self, finger: FingerName, kind: u8, value: f64, priority: u8) -> Result<(), ClientError> {
+        self.sequence += 1;
+        let sequence = self.sequence;
+        self.ports.send(setpoint(finger, kind, value, priority, 0, (self.client_id, sequence), UNBOUND_EPOCH))?;
+        let deadline = Instant::now() + COMMANDER_VERDICT_TIMEOUT;
+        let verdict = loop {
+            self.ports.collect()?;
+            if let Some(reply) = self.ports.take(sequence) {
+                break outcome(&reply, &self.instance);
+            }
+            if Instant::now() >= deadline {
+                break Err(if softfinger_shared::live_daemons(self.node.config()) == 0 {
+                    ClientError::DaemonGone { instance: self.instance.clone() }
+                } else {
+                    ClientError::NotResponding { instance: self.instance.clone() }
+                });
+            }
+            std::thread::sleep(COMMANDER_POLL);
+        };
+        tracing::debug!(finger = finger.as_str(), kind, value, priority, sequence, ?verdict, "command");
+        verdict
+    }
+}
+
+/// A wait on a listener that a signal cut short is a wait that ended early: the caller, which looks
+/// again at what it waits for, decides what the signal means (a recorder stops on SIGINT).
+fn interruptible(wait: Result<u64, ListenerWaitError>) -> Result<u64, ListenerWaitError> {
+    match wait {
+        Err(ListenerWaitError::InterruptSignal) => Ok(0),
+        other => other,
+    }
+}
+
 /// The daemon's events (`softfinger_shared::event`).
 pub struct Events {
     listener: iceoryx2::port::listener::Listener<ipc::Service>,
@@ -463,7 +583,8 @@ impl Events {
     /// Waits up to `timeout` for events; returns the ids that arrived (empty on timeout).
     pub fn wait(&self, timeout: Duration) -> Result<Vec<usize>, ClientError> {
         let mut ids = Vec::new();
-        self.listener.timed_wait(|activation| ids.push(activation.id.as_value()), timeout).map_err(ipc("events"))?;
+        interruptible(self.listener.timed_wait(|activation| ids.push(activation.id.as_value()), timeout))
+            .map_err(ipc("events"))?;
         Ok(ids)
     }
 
@@ -518,6 +639,7 @@ impl<'a> Stream<'a> {
     /// Sends a new angle or pressure (and renews the lease); a refusal of an earlier one surfaces
     /// here.
     pub fn send(&mut self, value: f64) -> Result<(), ClientError> {
+        self.hand.check_daemon()?;
         if let Some(refused) = self.hand.refusals()? {
             return Err(refused);
         }
@@ -527,8 +649,10 @@ impl<'a> Stream<'a> {
         Ok(())
     }
 
-    /// Renews the lease if a quarter of it has passed since the last setpoint.
+    /// Renews the lease if a quarter of it has passed since the last setpoint; fails as `send`
+    /// does, and as `Hand::check_daemon` on a daemon that restarted or went.
     pub fn keep_alive(&mut self) -> Result<(), ClientError> {
+        self.hand.check_daemon()?;
         if self.last_sent.elapsed() >= Duration::from_millis(u64::from(self.lease_ms) / 4) {
             self.send(self.value)?;
         }

@@ -40,6 +40,13 @@ impl std::fmt::Display for NameError {
 impl std::error::Error for NameError {}
 
 impl FingerName {
+    /// Every finger of the hand, for a vent (`fingerctl vent --all`): no finger can be named so.
+    pub const ALL: Self = {
+        let mut bytes = [0u8; NAME_LEN];
+        bytes[0] = b'*';
+        Self { bytes }
+    };
+
     pub fn new(name: &str) -> Result<Self, NameError> {
         let valid = !name.is_empty()
             && name.len() <= NAME_LEN
@@ -97,7 +104,8 @@ pub struct Setpoint {
     /// For kind `PRESSURE`: the chamber pressure to hold, kPa gauge.
     pub pressure_kpa: f64,
     /// The epoch of the daemon the command was made for (`Status::epoch`); a command for another
-    /// epoch is refused (`refusal::DAEMON_RESTARTED`).
+    /// epoch is refused (`refusal::DAEMON_RESTARTED`), and one of `UNBOUND_EPOCH` is for whichever
+    /// run answers it and may carry no lease (`refusal::UNBOUND_LEASE`).
     pub epoch: u32,
     pub _reserved: u32,
 }
@@ -137,7 +145,14 @@ pub mod refusal {
     pub const FAULTED: u8 = 9;
     /// The command was made for another epoch: the daemon restarted since the client connected.
     pub const DAEMON_RESTARTED: u8 = 10;
+    /// A command of `UNBOUND_EPOCH` carried a lease: only a client that watches the status (and
+    /// so knows its daemon's epoch) may hold a finger under a lease.
+    pub const UNBOUND_LEASE: u8 = 11;
 }
+
+/// The epoch of a command made for whichever run of the daemon answers it: a one-shot command of a
+/// client that watches nothing (`fingerctl set`, `vent`); it may not carry a lease.
+pub const UNBOUND_EPOCH: u32 = 0;
 
 /// The daemon's verdict on one command: the response of the service `command`, which reaches only
 /// the client that sent the request.
@@ -488,6 +503,25 @@ pub mod service {
     /// The name of the daemon's iceoryx2 node: clients tell a live daemon from a dead one's
     /// leftovers by it.
     pub const DAEMON_NODE: &str = "fingerd";
+}
+
+/// The limits of the daemon's services (their QoS, `docs/ipc.md`): the daemon creates its services
+/// with them, and a client that meets one names it.
+pub mod limits {
+    /// Most clients that may send commands at once (each a request-response client port and a
+    /// notifier of `command_ready`).
+    pub const MAX_CLIENTS: usize = 32;
+    /// Most telemetry subscribers, and most status subscribers.
+    pub const MAX_SUBSCRIBERS: usize = 16;
+    /// Most clients that may ask for the configuration at once (recorders); each slot holds a
+    /// 64 KiB response in shared memory.
+    pub const MAX_CONFIG_CLIENTS: usize = 4;
+    /// Most processes (iceoryx2 nodes) that may open one service at once, and most listeners of
+    /// `events`.
+    pub const MAX_NODES: usize = 64;
+    /// Most commands of one client the daemon buffers before it answers them; a client that sends
+    /// more without the daemon answering loses its oldest (safe overflow).
+    pub const MAX_PENDING_COMMANDS: usize = 16;
 }
 
 /// How many processes of an instance hold a live iceoryx2 node named `service::DAEMON_NODE`,

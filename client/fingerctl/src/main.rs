@@ -6,14 +6,17 @@ use std::time::{Duration, Instant};
 use clap::{Parser, Subcommand};
 
 mod calibrate_angle;
+mod csv_record;
+mod exit_code;
 mod foxglove_bridge;
 mod mcap_record;
 mod monitor;
+mod recording;
 use softfinger_client::json::{fingers, mode_name, status_json};
-use softfinger_client::{ClientError, Hand, Status, Stream, Telemetry, setpoint_kind};
+use softfinger_client::{ClientError, Commander, Hand, Status, Stream, Telemetry, setpoint_kind};
 
 #[derive(Parser)]
-#[command(name = "fingerctl", version, about = "Command-line client of fingerd")]
+#[command(name = "fingerctl", version, about = "Command-line client of fingerd", after_help = exit_code::help())]
 struct Cli {
     /// The daemon's instance [default: $SOFTFINGER_INSTANCE, else "softfinger"].
     #[arg(long, global = true)]
@@ -237,12 +240,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("fingerctl: {e}");
-            ExitCode::from(match e {
-                ClientError::Input(_) => 2,
-                ClientError::Refused { .. } => 3,
-                ClientError::DaemonRestarted { .. } => 4,
-                _ => 1,
-            })
+            ExitCode::from(exit_code::of(&e))
         }
     }
 }
@@ -300,6 +298,24 @@ fn check_arguments(command: &Command) -> Result<(), ClientError> {
 
 fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
     check_arguments(&command)?;
+    // One-shot commands take no status or telemetry slot: they work however many watch the hand.
+    let commander = || Commander::connect(instance);
+    match command {
+        Command::Set { finger, angle_deg, priority } => {
+            commander()?.command(&finger, setpoint_kind::ANGLE, angle_deg, priority)
+        }
+        Command::Vent { finger: Some(finger), .. } => commander()?.command(&finger, setpoint_kind::VENT, 0.0, 255),
+        Command::Vent { finger: None, .. } => commander()?.vent_all(),
+        Command::ClearFault { finger } => commander()?.command(&finger, setpoint_kind::CLEAR_FAULT, 0.0, 255),
+        Command::HoldPressure { finger, pressure_kpa, priority } => {
+            commander()?.command(&finger, setpoint_kind::PRESSURE, pressure_kpa, priority)
+        }
+        watching => watch(instance, watching),
+    }
+}
+
+/// The commands that watch the hand (its status, its telemetry), over a `Hand`.
+fn watch(instance: &str, command: Command) -> Result<(), ClientError> {
     let mut hand = Hand::connect(instance)?;
     match command {
         Command::Status { json } => {
@@ -311,19 +327,8 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             }
             Ok(())
         }
-        Command::Set { finger, angle_deg, priority } => {
-            hand.command(&finger, setpoint_kind::ANGLE, angle_deg, priority, 0)
-        }
-        Command::Vent { finger, .. } => {
-            let names: Vec<String> = match finger {
-                Some(f) => vec![f],
-                None => finger_names(&hand.status(Duration::from_secs(1))?),
-            };
-            names.iter().try_for_each(|f| hand.command(f, setpoint_kind::VENT, 0.0, 255, 0))
-        }
-        Command::ClearFault { finger } => hand.command(&finger, setpoint_kind::CLEAR_FAULT, 0.0, 255, 0),
-        Command::HoldPressure { finger, pressure_kpa, priority } => {
-            hand.command(&finger, setpoint_kind::PRESSURE, pressure_kpa, priority, 0)
+        Command::Set { .. } | Command::Vent { .. } | Command::ClearFault { .. } | Command::HoldPressure { .. } => {
+            unreachable!("one-shot commands go through a Commander (execute)")
         }
         Command::CalibrateAngle { finger, pressures_kpa, angles_deg, settle_s, priority } => {
             calibrate_angle::run(&hand, instance, &finger, &pressures_kpa, angles_deg.as_deref(), settle_s, priority)
@@ -343,7 +348,7 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             if out.extension().is_some_and(|e| e == "mcap") {
                 mcap_record::record(&hand, duration_s, &out)
             } else {
-                record(&hand, duration_s, &out)
+                csv_record::record(&hand, duration_s, &out)
             }
         }
         Command::Foxglove { host, port, rate_hz, allow_commands } => {
@@ -353,14 +358,10 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
     }
 }
 
-/// The CSV columns of `record`: the finger, then the simulate CSV's columns that a real hand has,
-/// and the simulated plant's true angle (NaN on hardware).
-const RECORD_HEADER: &str = "finger,t_s,theta_ref_deg,theta_est_deg,p_ref_kpa,p_meas_kpa,k1,k2,theta_plan_deg,z1_kpa,z2_kpa_per_s,e_hat_kpa_per_s,mode,faults,cycle,theta_true_deg,leak_ratio";
-
 pub(crate) type TelemetrySubscriber =
     iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
 
-fn finger_names(status: &Status) -> Vec<String> {
+pub(crate) fn finger_names(status: &Status) -> Vec<String> {
     fingers(status).map(|f| f.name.as_str().to_owned()).collect()
 }
 
@@ -374,114 +375,6 @@ pub(crate) fn receive(
     telemetry: &TelemetrySubscriber,
 ) -> Result<Option<iceoryx2::sample::Sample<iceoryx2::prelude::ipc::Service, Telemetry, ()>>, ClientError> {
     telemetry.receive().map_err(softfinger_client::ipc("telemetry"))
-}
-
-fn record(hand: &Hand, duration_s: f64, out: &std::path::Path) -> Result<(), ClientError> {
-    let (telemetry, names) = telemetry_and_names(hand)?;
-    let io = |e: csv::Error| ClientError::io(out)(Box::new(e));
-    let mut writer = csv::Writer::from_path(out).map_err(io)?;
-    let deadline = Instant::now() + Duration::from_secs_f64(duration_s);
-    let mut t0 = None;
-    let mut rows = 0u64;
-    let mut cycles = CycleCount::default();
-    'recording: while Instant::now() < deadline {
-        while let Some(sample) = receive(&telemetry)? {
-            if Instant::now() >= deadline {
-                break 'recording;
-            }
-            cycles.saw(sample.cycle);
-            let t0 = *t0.get_or_insert(sample.t_ns);
-            let t_s = sample.t_ns.saturating_sub(t0) as f64 * 1e-9;
-            for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count)).enumerate() {
-                writer
-                    .serialize(RecordRow {
-                        finger: names.get(i).map_or("?", String::as_str),
-                        t_s,
-                        theta_ref_deg: f.setpoint_deg,
-                        theta_est_deg: f.theta_est_deg,
-                        p_ref_kpa: f.p_ref_kpa,
-                        p_meas_kpa: f.p_meas_kpa,
-                        k1: f.k1,
-                        k2: f.k2,
-                        theta_plan_deg: f.plan_deg,
-                        z1_kpa: f.z1_kpa,
-                        z2_kpa_per_s: f.z2_kpa_per_s,
-                        e_hat_kpa_per_s: f.e_hat_kpa_per_s,
-                        mode: f.mode,
-                        faults: f.faults,
-                        cycle: sample.cycle,
-                        theta_true_deg: f.theta_true_deg,
-                        leak_ratio: f.leak_ratio,
-                    })
-                    .map_err(io)?;
-                rows += 1;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(2).min(deadline.saturating_duration_since(Instant::now())));
-    }
-    if rows == 0 {
-        // Even an empty recording says what its columns are.
-        writer.write_record(RECORD_HEADER.split(',')).map_err(io)?;
-    }
-    writer.flush().map_err(|e| ClientError::io(out)(Box::new(e)))?;
-    eprintln!(
-        "fingerctl: wrote {rows} rows ({} samples, {} lost) to {}",
-        cycles.received,
-        cycles.lost(),
-        out.display()
-    );
-    Ok(())
-}
-
-/// One row of `record`'s CSV; the field names are its header (`RECORD_HEADER`).
-#[derive(serde::Serialize)]
-struct RecordRow<'a> {
-    finger: &'a str,
-    t_s: f64,
-    theta_ref_deg: f64,
-    theta_est_deg: f64,
-    p_ref_kpa: f64,
-    p_meas_kpa: f64,
-    k1: u8,
-    k2: u8,
-    theta_plan_deg: f64,
-    z1_kpa: f64,
-    z2_kpa_per_s: f64,
-    e_hat_kpa_per_s: f64,
-    mode: u8,
-    faults: u32,
-    cycle: u64,
-    theta_true_deg: f64,
-    leak_ratio: f64,
-}
-
-/// The telemetry samples received and, from the gaps in their cycle numbers, those lost: samples
-/// come every `decimation` cycles, the smallest gap seen.
-#[derive(Default)]
-pub(crate) struct CycleCount {
-    pub(crate) received: u64,
-    first: Option<u64>,
-    last: u64,
-    stride: Option<u64>,
-}
-
-impl CycleCount {
-    pub(crate) fn saw(&mut self, cycle: u64) {
-        if self.first.is_some() && cycle > self.last {
-            let gap = cycle - self.last;
-            self.stride = Some(self.stride.map_or(gap, |s| s.min(gap)));
-        }
-        self.first.get_or_insert(cycle);
-        self.last = self.last.max(cycle);
-        self.received += 1;
-    }
-
-    pub(crate) fn lost(&self) -> u64 {
-        match (self.first, self.stride) {
-            (Some(first), Some(stride)) => ((self.last - first) / stride + 1).saturating_sub(self.received),
-            _ => 0,
-        }
-    }
 }
 
 fn print_status(status: &Status) {

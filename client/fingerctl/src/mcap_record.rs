@@ -7,12 +7,13 @@
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::json;
 use softfinger_client::{ClientError, Hand, Status, event};
 
-use crate::{CycleCount, receive};
+use crate::receive;
+use crate::recording::{Ending, SampleCount, Watch};
 use softfinger_client::json::{
     EVENTS_TOPIC, FaultWatch, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema,
     finger_topic, loop_message, loop_schema, status_schema, wall_offset_ns,
@@ -59,6 +60,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
     let config_toml = hand.config_toml(Duration::from_secs(2))?;
     let telemetry = hand.telemetry()?;
     let events = hand.events()?;
+    let watch = Watch::start(duration_s)?;
     let file = std::fs::File::create(out).map_err(|e| ClientError::io(out)(Box::new(e)))?;
     let writer = mcap::Writer::new(BufWriter::new(file)).map_err(|e| ClientError::io(out)(Box::new(e)))?;
     let mut rec = Recording { writer, offset_ns: wall_offset_ns(), sequence: 0, path: out.display().to_string() };
@@ -92,20 +94,24 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
     let status_channel = rec.channel(STATUS_TOPIC, &status_schema())?;
     let event_channel = rec.channel(EVENTS_TOPIC, &event_schema())?;
 
-    let deadline = Instant::now() + Duration::from_secs_f64(duration_s);
-    let mut cycles = CycleCount::default();
+    let mut samples = SampleCount::new(status.rate_hz);
     let mut t0 = None;
     let mut last_status_cycles = 0;
     let mut faults = FaultWatch::default();
-    'recording: while Instant::now() < deadline {
+    let ending = 'recording: loop {
+        if let Some(ending) = watch.ending(hand) {
+            break ending;
+        }
         // At most a quarter of the subscriber's buffer per pass, so that status and events are
         // looked at even while telemetry keeps the recorder busy.
         for _ in 0..256 {
             let Some(sample) = receive(&telemetry)? else { break };
-            if Instant::now() >= deadline {
-                break 'recording;
+            if watch.past_deadline() {
+                break 'recording Ending::Done;
             }
-            cycles.saw(sample.cycle);
+            if !samples.saw(sample.cycle, sample.t_ns) {
+                break 'recording Ending::Daemon(ClientError::DaemonRestarted { instance: hand.instance().to_owned() });
+            }
             let t0 = *t0.get_or_insert(sample.t_ns);
             for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count).min(names.len())).enumerate() {
                 rec.write(finger_channels[i], sample.t_ns, &finger_message(&sample, f, t0))?;
@@ -117,13 +123,14 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
         }
         if let Ok(status) = hand.status(Duration::ZERO)
             && status.cycles != last_status_cycles
+            && status.epoch == hand.epoch()
         {
             last_status_cycles = status.cycles;
             rec.write(status_channel, softfinger_client::monotonic_ns(), &status_json(&status))?;
         }
-        let left = Duration::from_millis(2).min(deadline.saturating_duration_since(Instant::now()));
+        let left = Duration::from_millis(2).min(watch.left());
         if left.is_zero() {
-            break;
+            continue;
         }
         for id in events.wait(left)? {
             if id != event::REPLIED && id != event::STATUS_PUBLISHED {
@@ -134,22 +141,26 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
                 )?;
             }
         }
-    }
+    };
+    let recorded_s = watch.elapsed_s();
     let summary = BTreeMap::from([
-        ("samples".to_owned(), cycles.received.to_string()),
-        ("lost".to_owned(), cycles.lost().to_string()),
+        ("samples".to_owned(), samples.received.to_string()),
+        ("lost".to_owned(), samples.lost().to_string()),
         ("duration_s".to_owned(), duration_s.to_string()),
+        ("recorded_s".to_owned(), format!("{recorded_s:.3}")),
+        ("ended".to_owned(), ending.name().to_owned()),
     ]);
     rec.writer
         .write_metadata(&mcap::records::Metadata { name: "softfinger.recording".into(), metadata: summary })
         .map_err(io)?;
     rec.writer.finish().map_err(io)?;
     eprintln!(
-        "fingerctl: wrote {} samples ({} lost) of {} fingers to {}",
-        cycles.received,
-        cycles.lost(),
+        "fingerctl: wrote {} samples ({} lost) of {} fingers to {}{}",
+        samples.received,
+        samples.lost(),
         names.len(),
-        out.display()
+        out.display(),
+        ending.describe(recorded_s, duration_s)
     );
-    Ok(())
+    ending.into_result()
 }

@@ -1,10 +1,15 @@
 //! The command-line contracts of `fingerctl` against a daemon run in this test process (on the
 //! simulated hand, under an instance of its own): status JSON, set, refusals, record CSV, vent, and
 //! the messages and exit codes without a daemon or with bad arguments; and, against a daemon run as
-//! a process of its own, that a streaming command stops when its daemon is killed and restarted.
+//! a process of its own, that streaming and recording commands stop, their files whole, when their
+//! daemon restarts or is killed, and that a recording stopped by SIGINT or SIGTERM is whole.
 
-use std::process::{Command, Output};
-use std::time::Duration;
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::Signal;
+use nix::unistd::Pid;
 
 use softfinger::config::{Config, SIM_CONFIG};
 
@@ -140,41 +145,237 @@ fn status_json(instance: &str) -> serde_json::Value {
     serde_json::from_slice(&status.stdout).unwrap()
 }
 
-#[test]
-fn a_streaming_command_stops_when_its_daemon_restarts() {
-    let instance = softfinger_testkit::unique_instance("restart");
-    let mut first = start_daemon(&instance);
-    let first_epoch = status_json(&instance)["epoch"].as_u64().unwrap();
-    let sine = Command::new(env!("CARGO_BIN_EXE_fingerctl"))
-        .args(["--instance", &instance, "sine", "index", "--bias-deg", "30", "--amp-deg", "5"])
-        .args(["--freq-hz", "0.5", "--duration-s", "60"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
+/// A `fingerctl` command of the instance, run in the background with its stderr kept.
+fn spawn(instance: &str, args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_fingerctl"))
+        .args(["--instance", instance])
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
-        .unwrap();
+        .unwrap()
+}
+
+fn signal(child: &Child, signal: Signal) {
+    nix::sys::signal::kill(Pid::from_raw(child.id() as i32), signal).unwrap();
+}
+
+const SINE: [&str; 9] = ["sine", "index", "--bias-deg", "30", "--amp-deg", "5", "--freq-hz", "0.5", "--duration-s"];
+
+fn record_args(out: &Path) -> Vec<String> {
+    ["record", "--duration-s", "60", "--out"].iter().map(|s| s.to_string()).chain([out.display().to_string()]).collect()
+}
+
+fn spawn_record(instance: &str, out: &Path) -> Child {
+    let args = record_args(out);
+    spawn(instance, &args.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// Waits until the sine holds index and the recording has written rows.
+fn wait_streaming(instance: &str, csv: &Path) {
     let owned = |json: &serde_json::Value| json["fingers"][1]["owner_client_id"].as_u64().is_some_and(|o| o != 0);
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
-    while !owned(&status_json(&instance)) {
-        assert!(std::time::Instant::now() < deadline, "the sine never took index");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !owned(&status_json(instance)) || std::fs::metadata(csv).map_or(0, |m| m.len()) < 64 * 1024 {
+        assert!(Instant::now() < deadline, "the sine never took index, or the recording wrote nothing");
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// The rows of a recorded CSV: every one whole (csv refuses a row of another width), the header
+/// `record`'s.
+fn csv_rows(path: &Path) -> Vec<csv::StringRecord> {
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.ends_with('\n'), "{} ends on a whole row", path.display());
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
+    assert_eq!(reader.headers().unwrap().len(), 17, "record's 17 columns");
+    reader.records().collect::<Result<Vec<_>, _>>().expect("every row whole")
+}
+
+/// Waits up to `within` for a child to end; its output and how long after `since` it ended.
+fn ended(mut child: Child, since: Instant, within: Duration) -> (Output, Duration) {
+    while Instant::now() < since + within {
+        if child.try_wait().unwrap().is_some() {
+            let took = since.elapsed();
+            return (child.wait_with_output().unwrap(), took);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    let out = child.wait_with_output().unwrap();
+    panic!("still running {within:?} on; it said {}", text(&out.stderr));
+}
+
+#[test]
+fn a_streaming_command_and_a_recording_stop_when_their_daemon_restarts() {
+    let instance = softfinger_testkit::unique_instance("restart");
+    let scratch = softfinger_testkit::scratch();
+    let csv = scratch.path().join("across.csv");
+    let mut first = start_daemon(&instance);
+    let first_epoch = status_json(&instance)["epoch"].as_u64().unwrap();
+    let sine = spawn(&instance, &[&SINE[..], &["60"]].concat());
+    let record = spawn_record(&instance, &csv);
+    wait_streaming(&instance, &csv);
+    // The clients sleep through the restart, so that the first thing they see is the new daemon
+    // (awake, they would notice the first one gone before the second started: exit 5, the next test).
+    signal(&sine, Signal::SIGSTOP);
+    signal(&record, Signal::SIGSTOP);
     first.kill().unwrap();
     first.wait().unwrap();
     let mut second = start_daemon(&instance);
-    let stopped = sine.wait_with_output().unwrap();
-    let said = text(&stopped.stderr);
-    assert_eq!(stopped.status.code(), Some(4), "{said}");
-    assert!(said.contains("restarted"), "{said}");
+    signal(&sine, Signal::SIGCONT);
+    signal(&record, Signal::SIGCONT);
+    let woken = Instant::now();
+    for (name, client) in [("sine", sine), ("record", record)] {
+        let (stopped, took) = ended(client, woken, Duration::from_secs(10));
+        let said = text(&stopped.stderr);
+        println!("{name} stopped {took:?} after it woke to a restarted daemon");
+        assert_eq!(stopped.status.code(), Some(4), "{name}: {said}");
+        assert!(said.contains("restarted"), "{name}: {said}");
+    }
+    let cycles: Vec<u64> = csv_rows(&csv).iter().map(|row| row[14].parse().unwrap()).collect();
+    assert!(cycles.windows(2).all(|w| w[0] <= w[1]), "the recording holds one run of the daemon");
     let json = status_json(&instance);
     assert_ne!(json["epoch"].as_u64().unwrap(), first_epoch, "a fresh epoch");
     let index = &json["fingers"][1];
-    assert!(!owned(&json), "nobody commanded the new daemon's index: {index}");
+    assert!(
+        json["fingers"][1]["owner_client_id"].as_u64() == Some(0),
+        "nobody commanded the new daemon's index: {index}"
+    );
     assert_eq!(index["mode"], "vented", "{index}");
     assert_eq!(index["setpoints_accepted"], 0, "{index}");
     // SIGTERM: a daemon that stops cleanly leaves nothing behind; the first one's leftovers went
     // when the second started.
-    nix::sys::signal::kill(nix::unistd::Pid::from_raw(second.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    signal(&second, Signal::SIGTERM);
     assert!(second.wait().unwrap().success(), "the second daemon stops cleanly on SIGTERM");
+}
+
+#[test]
+fn streaming_and_recording_clients_stop_at_once_when_their_daemon_is_killed() {
+    let instance = softfinger_testkit::unique_instance("killed");
+    let scratch = softfinger_testkit::scratch();
+    let csv = scratch.path().join("cut.csv");
+    let mcap = scratch.path().join("cut.mcap");
+    let mut daemon = start_daemon(&instance);
+    let sine = spawn(&instance, &[&SINE[..], &["60"]].concat());
+    let record = spawn_record(&instance, &csv);
+    let record_mcap = spawn_record(&instance, &mcap);
+    wait_streaming(&instance, &csv);
+    daemon.kill().unwrap();
+    let killed = Instant::now();
+    daemon.wait().unwrap();
+    for (name, client) in [("sine", sine), ("record", record), ("record mcap", record_mcap)] {
+        // The bound is liveness on a loaded host; a client notices within the status silence it
+        // allows (250 ms) and a look, and prints how long it took.
+        let (stopped, took) = ended(client, killed, Duration::from_secs(5));
+        let said = text(&stopped.stderr);
+        println!("{name} stopped {took:?} after its daemon was killed");
+        assert_eq!(stopped.status.code(), Some(5), "{name}: {said}");
+        assert!(said.contains("has gone"), "{name}: {said}");
+        if name.starts_with("record") {
+            assert!(said.contains("fingerd stopped serving"), "{name} prints its summary: {said}");
+        }
+    }
+    assert!(!csv_rows(&csv).is_empty());
+    let bytes = std::fs::read(&mcap).unwrap();
+    assert_eq!(mcap_summary(&bytes)["ended"], "daemon gone");
+    softfinger_shared::remove_dead_nodes(&softfinger_shared::iceoryx_config(&instance).unwrap());
+}
+
+/// The messages of an MCAP recording (it must be whole: summary and footer) and its
+/// `softfinger.recording` metadata.
+fn mcap_summary(bytes: &[u8]) -> std::collections::BTreeMap<String, String> {
+    let summary = mcap::Summary::read(bytes).expect("a readable MCAP").expect("with its summary");
+    let messages = mcap::MessageStream::new(bytes).unwrap().count();
+    assert!(messages > 0, "messages recorded");
+    let index =
+        summary.metadata_indexes.iter().find(|m| m.name == "softfinger.recording").expect("the summary metadata");
+    let metadata = mcap::read::metadata(bytes, index).unwrap().metadata;
+    assert!(metadata["samples"].parse::<usize>().unwrap() > 0, "{metadata:?}");
+    metadata
+}
+
+#[test]
+fn a_recording_stopped_by_sigint_or_sigterm_closes_its_file_whole() {
+    let instance = softfinger_testkit::unique_instance("signalled");
+    let scratch = softfinger_testkit::scratch();
+    let (csv, mcap, csv2) =
+        (scratch.path().join("run.csv"), scratch.path().join("run.mcap"), scratch.path().join("again.csv"));
+    let mut daemon = start_daemon(&instance);
+    let cases =
+        [(Signal::SIGINT, &csv, "SIGINT"), (Signal::SIGTERM, &mcap, "SIGTERM"), (Signal::SIGTERM, &csv2, "SIGTERM")];
+    for (sent, out, name) in cases {
+        let record = spawn_record(&instance, out);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while std::fs::metadata(out).map_or(0, |m| m.len()) < 64 * 1024 {
+            assert!(Instant::now() < deadline, "{name}: the recording wrote nothing");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        signal(&record, sent);
+        let (stopped, took) = ended(record, Instant::now(), Duration::from_secs(5));
+        let said = text(&stopped.stderr);
+        println!("{name}: {} stopped {took:?} after the signal: {said}", out.display());
+        assert_eq!(stopped.status.code(), Some(0), "{name}: {said}");
+        assert!(said.contains(&format!("stopped by {name} after")), "{name}: {said}");
+        if out == &mcap {
+            assert_eq!(mcap_summary(&std::fs::read(out).unwrap())["ended"], name);
+        } else {
+            let rows = csv_rows(out);
+            let written: usize =
+                said.split("wrote ").nth(1).and_then(|s| s.split(' ').next()).unwrap().parse().unwrap();
+            assert_eq!(rows.len(), written, "the summary counts the rows of the file");
+        }
+    }
+    signal(&daemon, Signal::SIGTERM);
+    assert!(daemon.wait().unwrap().success());
+}
+
+#[test]
+fn one_shot_commands_work_with_every_status_and_telemetry_slot_taken() {
+    use softfinger_shared::limits::MAX_SUBSCRIBERS;
+    let instance = softfinger_testkit::unique_instance("crowded");
+    let mut daemon = start_daemon(&instance);
+    // As many watchers as the daemon allows, each with a status and a telemetry subscriber.
+    let watchers: Vec<_> = (0..MAX_SUBSCRIBERS)
+        .map(|_| {
+            let hand = softfinger_testkit::connect(&instance, Duration::from_secs(10)).unwrap();
+            let telemetry = hand.telemetry().unwrap();
+            (hand, telemetry)
+        })
+        .collect();
+    let refused = fingerctl(&instance, &["status"]);
+    let said = text(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(8), "{said}");
+    assert!(
+        said.contains(&format!(
+            "too many status subscribers on instance {instance:?}: fingerd allows {MAX_SUBSCRIBERS}"
+        )),
+        "{said}"
+    );
+    for args in [
+        &["set", "index", "30"][..],
+        &["hold-pressure", "thumb", "80"],
+        &["clear-fault", "index"],
+        &["vent", "index"],
+        &["vent", "--all"],
+    ] {
+        let out = fingerctl(&instance, args);
+        assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
+    }
+    // Every finger vented and counted the vent, in a status published since.
+    let (hand, _) = &watchers[0];
+    let vented = |status: &softfinger_shared::Status| {
+        softfinger_client::json::fingers(status)
+            .all(|f| f.mode == softfinger_shared::mode::VENTED && f.owner_client_id == 0 && f.setpoints_accepted >= 1)
+    };
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut status = hand.status(Duration::from_secs(1)).unwrap();
+    while !vented(&status) {
+        assert!(Instant::now() < deadline, "vent --all vented every finger: {status:?}");
+        status = hand.status(Duration::from_secs(1)).unwrap();
+    }
+    drop(watchers);
+    signal(&daemon, Signal::SIGTERM);
+    assert!(daemon.wait().unwrap().success());
 }
 
 #[test]

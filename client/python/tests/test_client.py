@@ -1,7 +1,7 @@
 """The Python client against a real fingerd (the simulated hand), each test under an instance of
 its own: a setpoint reaches its angle and holds, bad commands are refused with their codes, a
-killed streaming process's finger vents within its lease, and a restarted daemon refuses the old
-connection. The same cases as the Rust client's tests (daemon/tests/daemon.rs)."""
+killed streaming process's finger vents within its lease, a restarted daemon refuses the old
+connection, and a stream and a telemetry reader stop when their daemon is killed. The same cases as the Rust client's tests (daemon/tests/daemon.rs)."""
 
 from __future__ import annotations
 
@@ -197,6 +197,29 @@ def test_a_restarted_daemon_refuses_the_old_connection(daemon: Daemon) -> None:
         wait_for(fresh, "thumb at 25° on the new daemon", lambda s: abs(s.finger[0].theta_est_deg - 25.0) < LIVE_TOLERANCE_DEG, 500)
     finally:
         second.stop()
+
+
+def test_a_stream_and_a_telemetry_reader_stop_when_their_daemon_is_killed(daemon: Daemon) -> None:
+    hand = daemon.connect()
+    stream = hand.stream("thumb", 20.0)
+    wait_for(hand, "the stream holds thumb", lambda s: abs(s.finger[0].theta_est_deg - 20.0) < LIVE_TOLERANCE_DEG)
+    samples = hand.telemetry(timeout_s=5.0)
+    next(samples)
+    daemon.kill()
+    killed = time.monotonic()
+    with pytest.raises(softfinger.DaemonGone):
+        for _ in samples:
+            pass
+    noticed_s = time.monotonic() - killed
+    deadline = time.monotonic() + 5
+    while stream.failure is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    stream_s = time.monotonic() - killed
+    print(f"noticed the killed daemon: telemetry {noticed_s:.3f} s, stream {stream_s:.3f} s after SIGKILL")
+    # Liveness on a loaded host: a client notices within the 250 ms of silence it allows and a look.
+    assert noticed_s < 3.0 and stream_s < 3.0
+    with pytest.raises(softfinger.DaemonGone):
+        stream.close()
 
 
 def test_the_daemon_serves_its_configuration(daemon: Daemon) -> None:

@@ -8,12 +8,13 @@
 //! equal or higher priority takes the finger over. A lease that runs out, or a release by the owner,
 //! frees the finger to its safe action (vent by default). A pressure setpoint is judged like an
 //! angle, against the finger's pressure limit. A command made for another epoch of the daemon (a
-//! client of a daemon that restarted) is refused whatever its kind. Vent and clear-fault pass the
-//! version, epoch, finger, sequence and timestamp checks, and no others.
+//! client of a daemon that restarted) is refused whatever its kind; one of `UNBOUND_EPOCH` is for
+//! this run, unless it carries a lease. Vent and clear-fault pass the version, epoch, finger,
+//! sequence and timestamp checks, and no others; a vent of `FingerName::ALL` vents every finger.
 
 use std::collections::HashMap;
 
-use softfinger_shared::{PROTOCOL_VERSION, Setpoint, refusal, setpoint_kind};
+use softfinger_shared::{FingerName, PROTOCOL_VERSION, Setpoint, UNBOUND_EPOCH, refusal, setpoint_kind};
 
 use crate::rt::hand_loop::{FingerCommand, Target};
 
@@ -121,17 +122,20 @@ impl Arbiter {
         self.epoch
     }
 
-    /// Judges a setpoint received at `now_ns`; on acceptance also returns the finger's index and
-    /// its new command.
-    pub fn submit(&mut self, setpoint: &Setpoint, now_ns: u64) -> (Verdict, Option<(usize, FingerCommand)>) {
+    /// Judges a setpoint received at `now_ns`; on acceptance also returns the index and the new
+    /// command of each finger it changed (one, or every finger for a vent of them all).
+    pub fn submit(&mut self, setpoint: &Setpoint, now_ns: u64) -> (Verdict, Vec<(usize, FingerCommand)>) {
+        if setpoint.finger == FingerName::ALL {
+            return self.vent_all(setpoint, now_ns);
+        }
         let index = self.fingers.iter().position(|f| f.limits.name == setpoint.finger.as_str());
         let verdict = self.judge(setpoint, index, now_ns);
-        let Some(index) = index else { return (verdict, None) };
+        let Some(index) = index else { return (verdict, Vec::new()) };
         let finger = &mut self.fingers[index];
         match verdict {
             Verdict::Refused { .. } => {
                 finger.refused += 1;
-                (verdict, None)
+                (verdict, Vec::new())
             }
             Verdict::Accepted => {
                 finger.accepted += 1;
@@ -165,9 +169,36 @@ impl Arbiter {
                     }
                     _ => finger.clear_faults += 1,
                 }
-                (verdict, Some((index, finger.command())))
+                (verdict, vec![(index, finger.command())])
             }
         }
+    }
+
+    /// A command for every finger: a vent, judged as a vent of the first finger (a vent's checks
+    /// name no finger), and counted as accepted by each.
+    fn vent_all(&mut self, setpoint: &Setpoint, now_ns: u64) -> (Verdict, Vec<(usize, FingerCommand)>) {
+        if setpoint.kind != setpoint_kind::VENT {
+            let reason = "\"*\" (every finger) names the fingers of a vent only".to_owned();
+            return (Verdict::Refused { code: refusal::UNKNOWN_FINGER, reason }, Vec::new());
+        }
+        let verdict = self.judge(setpoint, Some(0), now_ns);
+        if verdict != Verdict::Accepted {
+            return (verdict, Vec::new());
+        }
+        self.last_sequence.insert(setpoint.client_id, setpoint.sequence);
+        let commands = self
+            .fingers
+            .iter_mut()
+            .enumerate()
+            .map(|(index, finger)| {
+                finger.accepted += 1;
+                finger.lapsed_lease_ns = 0;
+                finger.owner = None;
+                finger.vented = true;
+                (index, finger.command())
+            })
+            .collect();
+        (verdict, commands)
     }
 
     fn judge(&self, s: &Setpoint, index: Option<usize>, now_ns: u64) -> Verdict {
@@ -178,7 +209,13 @@ impl Arbiter {
                 format!("protocol version {} (the daemon speaks {PROTOCOL_VERSION})", s.version),
             );
         }
-        if s.epoch != self.epoch {
+        if s.epoch == UNBOUND_EPOCH && s.lease_ms != 0 {
+            return refuse(
+                refusal::UNBOUND_LEASE,
+                "epoch 0 (any run) may not carry a lease: send the epoch of the status you watch".to_owned(),
+            );
+        }
+        if s.epoch != self.epoch && s.epoch != UNBOUND_EPOCH {
             return refuse(
                 refusal::DAEMON_RESTARTED,
                 format!(
@@ -314,9 +351,9 @@ mod tests {
     #[test]
     fn accepts_a_valid_setpoint_and_commands_the_finger() {
         let mut a = arbiter();
-        let (verdict, command) = a.submit(&setpoint(7, 1, 30.0), NOW);
+        let (verdict, commands) = a.submit(&setpoint(7, 1, 30.0), NOW);
         assert_eq!(verdict, Verdict::Accepted);
-        let (index, command) = command.unwrap();
+        let [(index, command)] = commands[..] else { panic!("one finger commanded: {commands:?}") };
         assert_eq!(index, 0);
         assert_eq!(command.target, Target::Angle(30f64.to_radians()));
         assert_eq!(a.report(0).accepted, 1);
@@ -333,14 +370,15 @@ mod tests {
             (setpoint(1, 5, 90.5), refusal::OUT_OF_LIMITS),
             (Setpoint { version: 9, ..setpoint(1, 6, 10.0) }, refusal::WRONG_VERSION),
             (Setpoint { epoch: EPOCH + 1, ..setpoint(1, 6, 10.0) }, refusal::DAEMON_RESTARTED),
-            (Setpoint { kind: setpoint_kind::VENT, epoch: 0, ..setpoint(1, 6, 10.0) }, refusal::DAEMON_RESTARTED),
+            (Setpoint { epoch: UNBOUND_EPOCH, lease_ms: 100, ..setpoint(1, 6, 10.0) }, refusal::UNBOUND_LEASE),
+            (Setpoint { finger: FingerName::ALL, ..setpoint(1, 6, 10.0) }, refusal::UNKNOWN_FINGER),
             (Setpoint { kind: 42, ..setpoint(1, 7, 10.0) }, refusal::UNKNOWN_KIND),
             (Setpoint { timestamp_ns: NOW - 2 * MAX_AGE_NS, ..setpoint(1, 8, 10.0) }, refusal::STALE_TIMESTAMP),
         ];
         for (s, expected) in cases {
-            let (verdict, command) = a.submit(&s, NOW);
+            let (verdict, commands) = a.submit(&s, NOW);
             assert_eq!(code(&verdict), expected, "{s:?}: {verdict:?}");
-            assert!(command.is_none());
+            assert!(commands.is_empty());
         }
         assert_eq!(a.submit(&setpoint(1, 10, 10.0), NOW).0, Verdict::Accepted);
         assert_eq!(code(&a.submit(&setpoint(1, 10, 20.0), NOW).0), refusal::STALE_SEQUENCE, "a replay");
@@ -355,7 +393,7 @@ mod tests {
             |sequence, kpa| Setpoint { kind: setpoint_kind::PRESSURE, pressure_kpa: kpa, ..setpoint(1, sequence, 0.0) };
         let (verdict, command) = a.submit(&pressure(1, 120.0), NOW);
         assert_eq!(verdict, Verdict::Accepted);
-        assert_eq!(command.unwrap().1.target, Target::Pressure(120e3));
+        assert_eq!(command[0].1.target, Target::Pressure(120e3));
         assert_eq!(code(&a.submit(&pressure(2, 300.5), NOW).0), refusal::OUT_OF_LIMITS);
         assert_eq!(code(&a.submit(&pressure(3, -1.0), NOW).0), refusal::OUT_OF_LIMITS);
         assert_eq!(code(&a.submit(&pressure(4, f64::NAN), NOW).0), refusal::NOT_A_NUMBER);
@@ -388,9 +426,32 @@ mod tests {
         a.submit(&release_by_other, NOW);
         assert!(a.report(0).owner.is_some(), "only the owner releases");
         let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::CLEAR_FAULT, ..setpoint(2, 2, 0.0) }, NOW);
-        assert_eq!(command.unwrap().1.clear_faults, 1);
+        assert_eq!(command[0].1.clear_faults, 1);
         let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::VENT, priority: 0, ..setpoint(2, 3, 0.0) }, NOW);
-        assert_eq!(command.unwrap().1.target, Target::Vent, "anyone may vent");
+        assert_eq!(command[0].1.target, Target::Vent, "anyone may vent");
         assert!(a.report(0).owner.is_none());
+    }
+
+    #[test]
+    fn a_command_of_no_epoch_is_for_this_run_and_a_vent_of_all_vents_every_finger() {
+        let mut a = arbiter();
+        let unbound = Setpoint { epoch: UNBOUND_EPOCH, ..setpoint(1, 1, 40.0) };
+        assert_eq!(a.submit(&unbound, NOW).0, Verdict::Accepted, "a one-shot command of no epoch");
+        let held = Setpoint { finger: FingerName::new("thumb").unwrap(), lease_ms: 200, ..setpoint(2, 1, 20.0) };
+        assert_eq!(a.submit(&held, NOW).0, Verdict::Accepted);
+        let all = Setpoint {
+            kind: setpoint_kind::VENT,
+            finger: FingerName::ALL,
+            epoch: UNBOUND_EPOCH,
+            ..setpoint(3, 1, 0.0)
+        };
+        let (verdict, commands) = a.submit(&all, NOW);
+        assert_eq!(verdict, Verdict::Accepted);
+        assert_eq!(
+            commands.iter().map(|c| (c.0, c.1.target)).collect::<Vec<_>>(),
+            [(0, Target::Vent), (1, Target::Vent)]
+        );
+        assert!(a.report(0).owner.is_none() && a.report(1).owner.is_none(), "every owner gone, leased or not");
+        assert_eq!(code(&a.submit(&all, NOW).0), refusal::STALE_SEQUENCE, "judged once, as any command");
     }
 }

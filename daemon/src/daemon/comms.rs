@@ -16,6 +16,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use softfinger_shared::limits::{MAX_CLIENTS, MAX_CONFIG_CLIENTS, MAX_NODES, MAX_PENDING_COMMANDS, MAX_SUBSCRIBERS};
 use softfinger_shared::{
     CONFIG_TEXT_LEN, ConfigRequest, ConfigText, LegacySetpoint, PROTOCOL_VERSION, Setpoint, SetpointReply, Status,
     Telemetry, event, iceoryx_config, refusal, service, text_field,
@@ -26,18 +27,6 @@ use crate::daemon::housekeeping::Report;
 use crate::rt::clock::Clock;
 use crate::rt::thread::StatsOutput;
 
-/// Most clients that may send commands at once (each a request-response client port).
-pub const MAX_CLIENTS: usize = 32;
-/// Most telemetry and status subscribers.
-pub const MAX_SUBSCRIBERS: usize = 16;
-/// Most clients that may ask for the configuration at once (recorders); each slot holds a 64 KiB
-/// response in shared memory.
-pub const MAX_CONFIG_CLIENTS: usize = 4;
-/// Most processes (iceoryx2 nodes) that may open one service at once.
-pub const MAX_NODES: usize = 64;
-/// Most commands of one client the daemon buffers before it answers them; a client that sends more
-/// without the daemon answering loses its oldest (safe overflow).
-pub const MAX_PENDING_COMMANDS: usize = 16;
 /// The comms thread's interval: telemetry reaches subscribers within it, and leases, faults and
 /// protocol-1 setpoints are looked at on it.
 pub const TICK: Duration = Duration::from_millis(1);

@@ -72,8 +72,8 @@ impl Core {
     /// The verdict on one command taken at `now_ns`, as its reply; an accepted command reaches the
     /// loop at once, a refusal is reported.
     pub fn command(&mut self, setpoint: &Setpoint, now_ns: u64, out: &mut impl Outbox) -> SetpointReply {
-        let (verdict, command) = self.arbiter.submit(setpoint, now_ns);
-        if let Some((index, command)) = command {
+        let (verdict, commands) = self.arbiter.submit(setpoint, now_ns);
+        for (index, command) in commands {
             self.loop_ports.commands[index].write(command);
         }
         let (accepted, code, reason) = match verdict {

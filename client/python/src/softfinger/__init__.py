@@ -5,6 +5,7 @@ from softfinger._wire import PROTOCOL_VERSION, Status, Telemetry
 from softfinger.client import (
     FAULT_NAMES,
     LEASE_EXPIRED,
+    DaemonGone,
     DaemonRestarted,
     Event,
     Finger,
@@ -29,6 +30,7 @@ __all__ = [
     "FAULT_NAMES",
     "LEASE_EXPIRED",
     "PROTOCOL_VERSION",
+    "DaemonGone",
     "DaemonRestarted",
     "Event",
     "Finger",

@@ -44,6 +44,7 @@ class Reason(enum.IntEnum):
     UNKNOWN_KIND = 8
     FAULTED = 9
     DAEMON_RESTARTED = 10
+    UNBOUND_LEASE = 11
 
 
 class Mode(enum.IntEnum):
@@ -110,6 +111,10 @@ class NotResponding(SoftfingerError):
 
 class DaemonRestarted(SoftfingerError):
     """The daemon this client connected to is gone and another runs: connect again."""
+
+
+class DaemonGone(SoftfingerError):
+    """The daemon this client was using has gone (its process ended) and none took its place."""
 
 
 class Timeout(SoftfingerError):
@@ -194,6 +199,11 @@ def _service(node: "iox2.Node", name: str) -> "iox2.ServiceBuilder":
 
 # The longest a wait sleeps on the daemon's events before it looks again (one status period).
 MISSED_WAKE_UP_BOUND_S = 0.1
+# How long the daemon may publish no status before a client looks whether its process lives, how
+# often it looks then, and how long a live but silent daemon is waited for (`Hand.check_daemon`).
+SILENCE_BEFORE_LOOKING_S = 0.25
+LOOK_INTERVAL_S = 0.05
+SILENCE_BEFORE_GIVING_UP_S = 2.0
 
 
 def connect(instance: Optional[str] = None, timeout_s: float = 1.0) -> "Hand":
@@ -230,6 +240,11 @@ class Hand:
         self._command_ports: Optional[tuple[Any, Any]] = None
         self._pending: deque[tuple[int, Any]] = deque()
         self._answered: deque[wire.SetpointReply] = deque(maxlen=64)
+        # What the statuses say of the daemon's life (`check_daemon`): when one last came with new
+        # cycles, its cycles and epoch, the latest not yet returned by `status`.
+        self._heard_at = self._looked_at = time.monotonic()
+        self._heard_cycles = self._heard_epoch = 0
+        self._unread: Optional[wire.Status] = None
         first = self._wait_alive(timeout_s)
         self.epoch = first.epoch
         if epoch is not None and epoch != self.epoch:
@@ -241,25 +256,35 @@ class Hand:
 
     # --- status -----------------------------------------------------------------------------
 
-    def _receive_status(self) -> Optional[wire.Status]:
-        latest = None
+    def _read_statuses(self) -> None:
+        """Takes the statuses that have arrived in: the watch of the daemon's life, and `_unread`."""
         while True:
             sample = self._status_subscriber.receive()
             if sample is None:
-                return latest
-            latest = _copy(sample.payload(), wire.Status)
+                return
+            status = _copy(sample.payload(), wire.Status)
             sample.delete()
+            if status.cycles != self._heard_cycles or status.epoch != self._heard_epoch:
+                self._heard_at = time.monotonic()
+            self._heard_cycles, self._heard_epoch = status.cycles, status.epoch
+            self._unread = status
+
+    def _take_status(self) -> Optional[wire.Status]:
+        self._read_statuses()
+        status, self._unread = self._unread, None
+        return status
 
     def _wait_alive(self, timeout_s: float) -> wire.Status:
         """A status newer than the kept one: only a live daemon publishes (every 100 ms)."""
         deadline = time.monotonic() + timeout_s
         first_cycles = None
         while True:
-            status = self._receive_status()
+            status = self._take_status()
             if status is not None:
                 if first_cycles is None:
                     first_cycles = status.cycles
                 elif status.cycles > first_cycles:
+                    self._unread = status
                     return status
                 continue
             # Looked once more after the last sleep: a status that came during it counts.
@@ -270,6 +295,24 @@ class Hand:
             raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
         raise NoDaemon(f"no fingerd is running on instance {self.instance!r}")
 
+    def check_daemon(self) -> None:
+        """Raises `DaemonRestarted` once a status of another run came, `DaemonGone` once the daemon
+        has published nothing for 250 ms and its process has ended, `NotResponding` once its
+        process lives but has published nothing for 2 s (the rules of the Rust client's
+        `Hand::check_daemon`, docs/fingerctl.md). Cheap: streaming and reading loops call it often."""
+        self._read_statuses()
+        if self._heard_epoch != self.epoch:
+            raise DaemonRestarted(f"fingerd on {self.instance!r} restarted since this client connected")
+        now = time.monotonic()
+        silent_s = now - self._heard_at
+        if silent_s < SILENCE_BEFORE_LOOKING_S or now - self._looked_at < LOOK_INTERVAL_S:
+            return
+        self._looked_at = now
+        if not self._live_daemon():
+            raise DaemonGone(f"fingerd on {self.instance!r} has gone (its process ended) while this client used it")
+        if silent_s >= SILENCE_BEFORE_GIVING_UP_S:
+            raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
+
     def _live_daemon(self) -> bool:
         for state in iox2.Node.list(iox2.ServiceType.Ipc, self._config):
             if isinstance(state, iox2.NodeState.Alive):
@@ -279,10 +322,10 @@ class Hand:
         return False
 
     def status(self, timeout_s: float = 1.0) -> HandStatus:
-        """The latest status, waiting up to `timeout_s` for one."""
+        """The latest status not returned before, waiting up to `timeout_s` for one."""
         deadline = time.monotonic() + timeout_s
         while True:
-            status = self._receive_status()
+            status = self._take_status()
             if status is not None:
                 return HandStatus(
                     epoch=status.epoch,
@@ -322,7 +365,8 @@ class Hand:
 
     def daemon_restarted(self) -> bool:
         """True if the daemon now running is another run than this connection's."""
-        return bool(self.status().epoch != self.epoch)
+        self._read_statuses()
+        return bool(self._heard_epoch != self.epoch)
 
     def config_toml(self, timeout_s: float = 2.0) -> str:
         """The configuration the daemon runs with, every default written out, as TOML."""
@@ -469,14 +513,17 @@ class Hand:
 
     def telemetry(self, timeout_s: Optional[float] = None) -> Iterator[wire.Telemetry]:
         """Every telemetry sample from now on (copies; see docs/ipc.md), until `timeout_s` passes
-        without one (None: forever)."""
+        without one (None: forever). Raises as `check_daemon` does when the daemon restarts or goes,
+        and `DaemonRestarted` at a sample of another run (its cycle not after the last)."""
         subscriber = (
             _service(self._node, "telemetry").publish_subscribe(wire.Telemetry).open().subscriber_builder().create()
         )
         last = time.monotonic()
+        last_cycle = -1
         while True:
             sample = subscriber.receive()
             if sample is None:
+                self.check_daemon()
                 if timeout_s is not None and time.monotonic() - last > timeout_s:
                     return
                 time.sleep(0.0005)
@@ -484,6 +531,9 @@ class Hand:
             last = time.monotonic()
             value = _copy(sample.payload(), wire.Telemetry)
             sample.delete()
+            if value.cycle <= last_cycle:
+                raise DaemonRestarted(f"fingerd on {self.instance!r} restarted: its telemetry counts cycles anew")
+            last_cycle = value.cycle
             yield value
 
     def events(self, timeout_s: float) -> list[int]:
@@ -555,6 +605,7 @@ class LeasedStream:
         try:
             while not self._stop.wait(0.002):
                 target = self._target
+                hand.check_daemon()
                 if target != sent or time.monotonic() - last >= renew_s:
                     hand.refusals()
                     hand.send(finger, kind, target, priority, lease_ms)
