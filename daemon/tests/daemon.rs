@@ -333,6 +333,54 @@ fn replayed_stale_and_foreign_setpoints_are_refused_over_ipc() {
 }
 
 #[test]
+fn a_client_id_claimed_by_another_process_neither_frees_its_finger_nor_locks_its_owner_out() {
+    use softfinger_shared::{FingerName, PROTOCOL_VERSION, Setpoint};
+    use softfinger_testkit::raw::RawCommandClient;
+
+    let daemon = Fingerd::start(FINGERD, "forged", &[]);
+    let hand = daemon.connect();
+    let telemetry = hand.telemetry().unwrap();
+    let held = softfinger_client::LeasedFinger::hold(&daemon.instance, "ring", 30.0, 200, 250).unwrap();
+    hold_until(&daemon, &telemetry, 100, "ring at 30°", |s| near(s, 3, 30.0));
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let owner = loop {
+        let owner = hand.status(Duration::from_secs(2)).unwrap().finger[3].owner_client_id;
+        if owner != 0 || Instant::now() >= deadline {
+            break owner;
+        }
+    };
+    assert_ne!(owner, 0, "the status names ring's owner");
+    // Another process sends under the owner's client id, with the last sequences there are.
+    let forger = RawCommandClient::open(&daemon.instance);
+    let forged = |kind, sequence| Setpoint {
+        version: PROTOCOL_VERSION,
+        kind,
+        priority: 200,
+        lease_ms: 0,
+        finger: FingerName::new("ring").unwrap(),
+        client_id: owner,
+        sequence,
+        timestamp_ns: softfinger_client::monotonic_ns(),
+        angle_deg: 0.0,
+        pressure_kpa: 0.0,
+        epoch: hand.epoch(),
+        _reserved: 0,
+    };
+    let reply = forger.send(&forged(setpoint_kind::RELEASE, u64::MAX - 1));
+    assert_eq!(reply.accepted, 1, "a release is accepted from anyone: {}", reply.reason_text());
+    watch(&telemetry, Duration::from_millis(300), &mut |s| {
+        assert_eq!(s.finger[3].mode, mode::TRACKING, "a release under a claimed id freed the finger");
+    });
+    // A vent is anyone's to send; the owner's next setpoints, numbered by its own port, take the
+    // finger back.
+    let reply = forger.send(&forged(setpoint_kind::VENT, u64::MAX));
+    assert_eq!(reply.accepted, 1, "{}", reply.reason_text());
+    held.set(35.0);
+    hold_until(&daemon, &telemetry, 100, "ring at 35° again, under its owner", |s| near(s, 3, 35.0));
+    assert!(held.failure().is_none(), "the owner was locked out: {:?}", held.failure());
+}
+
+#[test]
 fn a_leased_handle_keeps_its_finger_while_it_lives_and_releases_it_when_dropped() {
     let daemon = Fingerd::start(FINGERD, "leased", &[]);
     let hand = daemon.connect();

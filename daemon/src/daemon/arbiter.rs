@@ -1,6 +1,11 @@
 //! Setpoint arbitration, per finger: validation, replay protection, priority and leases. It runs on
 //! the comms thread (it may allocate); what it decides reaches the loop as a `FingerCommand`.
 //!
+//! A command's client is the port it came through (`ClientPort`), not the `client_id` it carries:
+//! ownership, releases and sequence numbers belong to the port, which no other process can speak
+//! through; the `client_id` is the client's own label, echoed in its replies and published as the
+//! owner in the status.
+//!
 //! Rules: a setpoint for an unknown finger, of another protocol version or kind, not a finite
 //! number, outside the finger's limits, not newer than its client's last (sequence), or stamped more
 //! than `MAX_AGE_NS` away from now, is refused with a reason. A setpoint of lower priority than the
@@ -30,9 +35,17 @@ pub struct FingerLimits {
     pub max_pressure_kpa: f64,
 }
 
+/// The client port a command came through: iceoryx2 binds it to the connection the request
+/// arrived on, so a process can speak only as itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ClientPort(pub u128);
+
 /// The client holding a finger.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Owner {
+    /// The port its command came through: the owner's identity.
+    pub port: ClientPort,
+    /// The client's label (`Setpoint::client_id`), for the status and the log.
     pub client_id: u64,
     /// The client's timestamp of its setpoint, ns.
     pub stamp_ns: u64,
@@ -87,7 +100,8 @@ impl FingerState {
 #[derive(Debug, Clone)]
 pub struct Arbiter {
     fingers: Vec<FingerState>,
-    last_sequence: HashMap<u64, u64>,
+    /// The last accepted sequence of each client port still connected (`forget_ports`).
+    last_sequence: HashMap<ClientPort, u64>,
     epoch: u32,
 }
 
@@ -124,12 +138,17 @@ impl Arbiter {
 
     /// Judges a setpoint received at `now_ns`; on acceptance also returns the index and the new
     /// command of each finger it changed (one, or every finger for a vent of them all).
-    pub fn submit(&mut self, setpoint: &Setpoint, now_ns: u64) -> (Verdict, Vec<(usize, FingerCommand)>) {
+    pub fn submit(
+        &mut self,
+        setpoint: &Setpoint,
+        port: ClientPort,
+        now_ns: u64,
+    ) -> (Verdict, Vec<(usize, FingerCommand)>) {
         if setpoint.finger == FingerName::ALL {
-            return self.vent_all(setpoint, now_ns);
+            return self.vent_all(setpoint, port, now_ns);
         }
         let index = self.fingers.iter().position(|f| f.limits.name == setpoint.finger.as_str());
-        let verdict = self.judge(setpoint, index, now_ns);
+        let verdict = self.judge(setpoint, port, index, now_ns);
         let Some(index) = index else { return (verdict, Vec::new()) };
         let finger = &mut self.fingers[index];
         match verdict {
@@ -139,13 +158,14 @@ impl Arbiter {
             }
             Verdict::Accepted => {
                 finger.accepted += 1;
-                self.last_sequence.insert(setpoint.client_id, setpoint.sequence);
+                self.last_sequence.insert(port, setpoint.sequence);
                 if setpoint.kind != setpoint_kind::CLEAR_FAULT {
                     finger.lapsed_lease_ns = 0;
                 }
                 let lease_until_ns =
                     if setpoint.lease_ms == 0 { 0 } else { now_ns + u64::from(setpoint.lease_ms) * 1_000_000 };
                 let owner = |target| Owner {
+                    port,
                     client_id: setpoint.client_id,
                     stamp_ns: setpoint.timestamp_ns,
                     priority: setpoint.priority,
@@ -162,7 +182,7 @@ impl Arbiter {
                         finger.vented = true;
                     }
                     setpoint_kind::RELEASE => {
-                        if finger.owner.is_some_and(|o| o.client_id == setpoint.client_id) {
+                        if finger.owner.is_some_and(|o| o.port == port) {
                             finger.owner = None;
                             finger.vented = false;
                         }
@@ -176,16 +196,21 @@ impl Arbiter {
 
     /// A command for every finger: a vent, judged as a vent of the first finger (a vent's checks
     /// name no finger), and counted as accepted by each.
-    fn vent_all(&mut self, setpoint: &Setpoint, now_ns: u64) -> (Verdict, Vec<(usize, FingerCommand)>) {
+    fn vent_all(
+        &mut self,
+        setpoint: &Setpoint,
+        port: ClientPort,
+        now_ns: u64,
+    ) -> (Verdict, Vec<(usize, FingerCommand)>) {
         if setpoint.kind != setpoint_kind::VENT {
             let reason = "\"*\" (every finger) names the fingers of a vent only".to_owned();
             return (Verdict::Refused { code: refusal::UNKNOWN_FINGER, reason }, Vec::new());
         }
-        let verdict = self.judge(setpoint, Some(0), now_ns);
+        let verdict = self.judge(setpoint, port, Some(0), now_ns);
         if verdict != Verdict::Accepted {
             return (verdict, Vec::new());
         }
-        self.last_sequence.insert(setpoint.client_id, setpoint.sequence);
+        self.last_sequence.insert(port, setpoint.sequence);
         let commands = self
             .fingers
             .iter_mut()
@@ -201,7 +226,7 @@ impl Arbiter {
         (verdict, commands)
     }
 
-    fn judge(&self, s: &Setpoint, index: Option<usize>, now_ns: u64) -> Verdict {
+    fn judge(&self, s: &Setpoint, port: ClientPort, index: Option<usize>, now_ns: u64) -> Verdict {
         let refuse = |code, reason: String| Verdict::Refused { code, reason };
         if s.version != PROTOCOL_VERSION {
             return refuse(
@@ -242,7 +267,7 @@ impl Arbiter {
         ) {
             return refuse(refusal::UNKNOWN_KIND, format!("unknown setpoint kind {}", s.kind));
         }
-        if let Some(&last) = self.last_sequence.get(&s.client_id)
+        if let Some(&last) = self.last_sequence.get(&port)
             && s.sequence <= last
         {
             return refuse(
@@ -273,7 +298,7 @@ impl Arbiter {
             );
         }
         if let Some(owner) = finger.owner
-            && owner.client_id != s.client_id
+            && owner.port != port
             && s.priority < owner.priority
             && (owner.lease_until_ns == 0 || now_ns < owner.lease_until_ns)
         {
@@ -297,6 +322,17 @@ impl Arbiter {
             f.lapsed_lease_ns = lapsed.lease_until_ns;
             Some((i, f.command()))
         })
+    }
+
+    /// Forgets the sequence numbers of the client ports that are no longer connected: the state
+    /// kept stays as large as the clients there are.
+    pub fn forget_ports(&mut self, connected: impl Fn(ClientPort) -> bool) {
+        self.last_sequence.retain(|port, _| connected(*port));
+    }
+
+    /// How many client ports' sequence numbers are kept.
+    pub fn ports_remembered(&self) -> usize {
+        self.last_sequence.len()
     }
 
     /// A finger's owner and counters.
@@ -341,6 +377,11 @@ mod tests {
         }
     }
 
+    /// A setpoint judged as if each client id spoke through a port of its own.
+    fn judged(a: &mut Arbiter, s: &Setpoint, now_ns: u64) -> (Verdict, Vec<(usize, FingerCommand)>) {
+        a.submit(s, ClientPort(u128::from(s.client_id)), now_ns)
+    }
+
     fn code(verdict: &Verdict) -> u8 {
         match verdict {
             Verdict::Accepted => refusal::NONE,
@@ -351,7 +392,7 @@ mod tests {
     #[test]
     fn accepts_a_valid_setpoint_and_commands_the_finger() {
         let mut a = arbiter();
-        let (verdict, commands) = a.submit(&setpoint(7, 1, 30.0), NOW);
+        let (verdict, commands) = judged(&mut a, &setpoint(7, 1, 30.0), NOW);
         assert_eq!(verdict, Verdict::Accepted);
         let [(index, command)] = commands[..] else { panic!("one finger commanded: {commands:?}") };
         assert_eq!(index, 0);
@@ -376,13 +417,13 @@ mod tests {
             (Setpoint { timestamp_ns: NOW - 2 * MAX_AGE_NS, ..setpoint(1, 8, 10.0) }, refusal::STALE_TIMESTAMP),
         ];
         for (s, expected) in cases {
-            let (verdict, commands) = a.submit(&s, NOW);
+            let (verdict, commands) = judged(&mut a, &s, NOW);
             assert_eq!(code(&verdict), expected, "{s:?}: {verdict:?}");
             assert!(commands.is_empty());
         }
-        assert_eq!(a.submit(&setpoint(1, 10, 10.0), NOW).0, Verdict::Accepted);
-        assert_eq!(code(&a.submit(&setpoint(1, 10, 20.0), NOW).0), refusal::STALE_SEQUENCE, "a replay");
-        assert_eq!(code(&a.submit(&setpoint(1, 9, 20.0), NOW).0), refusal::STALE_SEQUENCE, "an older one");
+        assert_eq!(judged(&mut a, &setpoint(1, 10, 10.0), NOW).0, Verdict::Accepted);
+        assert_eq!(code(&judged(&mut a, &setpoint(1, 10, 20.0), NOW).0), refusal::STALE_SEQUENCE, "a replay");
+        assert_eq!(code(&judged(&mut a, &setpoint(1, 9, 20.0), NOW).0), refusal::STALE_SEQUENCE, "an older one");
         assert_eq!(a.report(0).refused, 11);
     }
 
@@ -391,12 +432,12 @@ mod tests {
         let mut a = arbiter();
         let pressure =
             |sequence, kpa| Setpoint { kind: setpoint_kind::PRESSURE, pressure_kpa: kpa, ..setpoint(1, sequence, 0.0) };
-        let (verdict, command) = a.submit(&pressure(1, 120.0), NOW);
+        let (verdict, command) = judged(&mut a, &pressure(1, 120.0), NOW);
         assert_eq!(verdict, Verdict::Accepted);
         assert_eq!(command[0].1.target, Target::Pressure(120e3));
-        assert_eq!(code(&a.submit(&pressure(2, 300.5), NOW).0), refusal::OUT_OF_LIMITS);
-        assert_eq!(code(&a.submit(&pressure(3, -1.0), NOW).0), refusal::OUT_OF_LIMITS);
-        assert_eq!(code(&a.submit(&pressure(4, f64::NAN), NOW).0), refusal::NOT_A_NUMBER);
+        assert_eq!(code(&judged(&mut a, &pressure(2, 300.5), NOW).0), refusal::OUT_OF_LIMITS);
+        assert_eq!(code(&judged(&mut a, &pressure(3, -1.0), NOW).0), refusal::OUT_OF_LIMITS);
+        assert_eq!(code(&judged(&mut a, &pressure(4, f64::NAN), NOW).0), refusal::NOT_A_NUMBER);
         assert_eq!(a.report(0).owner.unwrap().target, Target::Pressure(120e3), "refusals change nothing");
     }
 
@@ -404,30 +445,31 @@ mod tests {
     fn a_higher_priority_wins_and_a_lower_one_waits_for_the_lease() {
         let mut a = arbiter();
         let high = Setpoint { priority: 5, lease_ms: 250, ..setpoint(1, 1, 40.0) };
-        assert_eq!(a.submit(&high, NOW).0, Verdict::Accepted);
+        assert_eq!(judged(&mut a, &high, NOW).0, Verdict::Accepted);
         let low = Setpoint { priority: 2, ..setpoint(2, 1, 10.0) };
-        assert_eq!(code(&a.submit(&low, NOW + 1_000).0), refusal::LOWER_PRIORITY);
+        assert_eq!(code(&judged(&mut a, &low, NOW + 1_000).0), refusal::LOWER_PRIORITY);
         let lapsed: Vec<_> = a.expire(NOW + 250_000_000).collect();
         let safe =
             FingerCommand { target: Target::SafeAction, lease_until_ns: NOW + 250_000_000, ..FingerCommand::VENT };
         assert_eq!(lapsed, [(0, safe)], "the lease ran out: the finger is freed to its safe action, saying why");
         assert!(a.expire(NOW + 300_000_000).next().is_none(), "once");
-        assert_eq!(a.submit(&Setpoint { sequence: 2, ..low }, NOW + 250_000_001).0, Verdict::Accepted);
+        assert_eq!(judged(&mut a, &Setpoint { sequence: 2, ..low }, NOW + 250_000_001).0, Verdict::Accepted);
         let higher = Setpoint { priority: 9, ..setpoint(3, 1, 60.0) };
-        assert_eq!(a.submit(&higher, NOW + 300_000_000).0, Verdict::Accepted, "a higher priority takes over");
+        assert_eq!(judged(&mut a, &higher, NOW + 300_000_000).0, Verdict::Accepted, "a higher priority takes over");
         assert_eq!(a.report(0).owner.unwrap().client_id, 3);
     }
 
     #[test]
     fn vent_release_and_clear_fault() {
         let mut a = arbiter();
-        a.submit(&setpoint(1, 1, 40.0), NOW);
+        judged(&mut a, &setpoint(1, 1, 40.0), NOW);
         let release_by_other = Setpoint { kind: setpoint_kind::RELEASE, ..setpoint(2, 1, 0.0) };
-        a.submit(&release_by_other, NOW);
+        judged(&mut a, &release_by_other, NOW);
         assert!(a.report(0).owner.is_some(), "only the owner releases");
-        let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::CLEAR_FAULT, ..setpoint(2, 2, 0.0) }, NOW);
+        let (_, command) = judged(&mut a, &Setpoint { kind: setpoint_kind::CLEAR_FAULT, ..setpoint(2, 2, 0.0) }, NOW);
         assert_eq!(command[0].1.clear_faults, 1);
-        let (_, command) = a.submit(&Setpoint { kind: setpoint_kind::VENT, priority: 0, ..setpoint(2, 3, 0.0) }, NOW);
+        let (_, command) =
+            judged(&mut a, &Setpoint { kind: setpoint_kind::VENT, priority: 0, ..setpoint(2, 3, 0.0) }, NOW);
         assert_eq!(command[0].1.target, Target::Vent, "anyone may vent");
         assert!(a.report(0).owner.is_none());
     }
@@ -436,22 +478,40 @@ mod tests {
     fn a_command_of_no_epoch_is_for_this_run_and_a_vent_of_all_vents_every_finger() {
         let mut a = arbiter();
         let unbound = Setpoint { epoch: UNBOUND_EPOCH, ..setpoint(1, 1, 40.0) };
-        assert_eq!(a.submit(&unbound, NOW).0, Verdict::Accepted, "a one-shot command of no epoch");
+        assert_eq!(judged(&mut a, &unbound, NOW).0, Verdict::Accepted, "a one-shot command of no epoch");
         let held = Setpoint { finger: FingerName::new("thumb").unwrap(), lease_ms: 200, ..setpoint(2, 1, 20.0) };
-        assert_eq!(a.submit(&held, NOW).0, Verdict::Accepted);
+        assert_eq!(judged(&mut a, &held, NOW).0, Verdict::Accepted);
         let all = Setpoint {
             kind: setpoint_kind::VENT,
             finger: FingerName::ALL,
             epoch: UNBOUND_EPOCH,
             ..setpoint(3, 1, 0.0)
         };
-        let (verdict, commands) = a.submit(&all, NOW);
+        let (verdict, commands) = judged(&mut a, &all, NOW);
         assert_eq!(verdict, Verdict::Accepted);
         assert_eq!(
             commands.iter().map(|c| (c.0, c.1.target)).collect::<Vec<_>>(),
             [(0, Target::Vent), (1, Target::Vent)]
         );
         assert!(a.report(0).owner.is_none() && a.report(1).owner.is_none(), "every owner gone, leased or not");
-        assert_eq!(code(&a.submit(&all, NOW).0), refusal::STALE_SEQUENCE, "judged once, as any command");
+        assert_eq!(code(&judged(&mut a, &all, NOW).0), refusal::STALE_SEQUENCE, "judged once, as any command");
+    }
+
+    #[test]
+    fn a_command_speaks_for_its_port_whatever_client_id_it_claims() {
+        let mut a = arbiter();
+        let (owner, forger) = (ClientPort(0xa), ClientPort(0xb));
+        let held = Setpoint { priority: 200, ..setpoint(7, 1, 40.0) };
+        assert_eq!(a.submit(&held, owner, NOW).0, Verdict::Accepted);
+        // Another process claims the owner's client id, with the last sequences there are.
+        let release = Setpoint { kind: setpoint_kind::RELEASE, priority: 200, ..setpoint(7, u64::MAX - 1, 0.0) };
+        assert_eq!(a.submit(&release, forger, NOW).0, Verdict::Accepted, "a release from anyone is accepted");
+        assert!(a.report(0).owner.is_some_and(|o| o.port == owner), "and frees only the sender's own finger");
+        let take = Setpoint { priority: 100, ..setpoint(7, u64::MAX, 10.0) };
+        assert_eq!(code(&a.submit(&take, forger, NOW).0), refusal::LOWER_PRIORITY, "the claimed id is no owner");
+        assert_eq!(a.submit(&setpoint(7, 2, 45.0), owner, NOW).0, Verdict::Accepted, "the owner is not locked out");
+        assert_eq!(a.ports_remembered(), 2);
+        a.forget_ports(|port| port == owner);
+        assert_eq!(a.ports_remembered(), 1, "the forger's port closed: its sequence is forgotten");
     }
 }

@@ -22,6 +22,7 @@ use softfinger_shared::{
     Telemetry, event, iceoryx_config, refusal, service, text_field,
 };
 
+use crate::daemon::arbiter::ClientPort;
 use crate::daemon::core::{Core, Outbox, reply};
 use crate::daemon::housekeeping::Report;
 use crate::rt::clock::Clock;
@@ -45,6 +46,9 @@ pub struct Ports {
     instance: String,
     node: Node<ipc::Service>,
     commands: Server<ipc::Service, Setpoint, (), SetpointReply, ()>,
+    /// The command service, whose connected clients tell which ports' state to keep.
+    command_service:
+        iceoryx2::service::port_factory::request_response::PortFactory<ipc::Service, Setpoint, (), SetpointReply, ()>,
     command_ready: Listener<ipc::Service>,
     config: Server<ipc::Service, ConfigRequest, (), ConfigText, ()>,
     legacy_setpoints: Subscriber<ipc::Service, LegacySetpoint, ()>,
@@ -162,6 +166,7 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(fail(service::COMMAND, instance))?,
+        command_service,
         command_ready: ready_service.listener_builder().create().map_err(fail(service::COMMAND_READY, instance))?,
         config: config_service
             .server_builder()
@@ -296,6 +301,8 @@ pub fn serve<C: Clock>(
         if ticks % CLEANUP_TICKS == 0 {
             // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
             softfinger_shared::remove_dead_nodes(ports.node.config());
+            let connected = connected_clients(ports);
+            core.forget_ports(|port| connected.contains(&port));
         }
         if ticks % STATS_LOG_TICKS == 0 {
             let _ = log.send(Report::Stats(*stats.read()));
@@ -309,6 +316,16 @@ pub fn serve<C: Clock>(
     }
     notify(ports, event::SHUTDOWN, &mut counters);
     Ok(counters)
+}
+
+/// The client ports connected to the command service now.
+fn connected_clients(ports: &Ports) -> Vec<ClientPort> {
+    let mut connected = Vec::new();
+    ports.command_service.dynamic_config().list_clients(|client| {
+        connected.push(ClientPort(client.client_id.value()));
+        CallbackProgression::Continue
+    });
+    connected
 }
 
 fn notify(ports: &Ports, id: usize, counters: &mut CommsCounters) {
@@ -330,7 +347,8 @@ fn answer_commands<C: Clock>(
     let answered = drain(
         || ports.commands.receive(),
         |request, counters| {
-            let reply = core.command(request.payload(), clock.now_ns(), &mut Wire { ports, log, counters });
+            let port = ClientPort(request.origin().value());
+            let reply = core.command(request.payload(), port, clock.now_ns(), &mut Wire { ports, log, counters });
             if request.send_copy(reply).is_err() {
                 counters.send_errors += 1;
             }

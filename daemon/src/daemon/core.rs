@@ -11,7 +11,7 @@ use softfinger_shared::{
     mode, refusal, text_field,
 };
 
-use crate::daemon::arbiter::{Arbiter, Verdict};
+use crate::daemon::arbiter::{Arbiter, ClientPort, Verdict};
 use crate::daemon::housekeeping::Report;
 use crate::rt::hand_loop::{HandState, LoopPorts};
 use crate::rt::stall_watch::Heartbeat;
@@ -71,8 +71,14 @@ impl Core {
 
     /// The verdict on one command taken at `now_ns`, as its reply; an accepted command reaches the
     /// loop at once, a refusal is reported.
-    pub fn command(&mut self, setpoint: &Setpoint, now_ns: u64, out: &mut impl Outbox) -> SetpointReply {
-        let (verdict, commands) = self.arbiter.submit(setpoint, now_ns);
+    pub fn command(
+        &mut self,
+        setpoint: &Setpoint,
+        port: ClientPort,
+        now_ns: u64,
+        out: &mut impl Outbox,
+    ) -> SetpointReply {
+        let (verdict, commands) = self.arbiter.submit(setpoint, port, now_ns);
         for (index, command) in commands {
             self.loop_ports.commands[index].write(command);
         }
@@ -88,6 +94,11 @@ impl Core {
             }
         };
         reply(setpoint.client_id, setpoint.sequence, setpoint.finger, (accepted, code, &reason), self.epoch())
+    }
+
+    /// Forgets what it keeps of the client ports that are no longer connected.
+    pub fn forget_ports(&mut self, connected: impl Fn(ClientPort) -> bool) {
+        self.arbiter.forget_ports(connected);
     }
 
     /// The work of one tick at `now_ns`: the leases that ended go to the loop, the loop's state is

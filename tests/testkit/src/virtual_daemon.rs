@@ -5,6 +5,7 @@
 //! place for every assertion of precision (angles, pressures, settling, leases, diagnosis timing).
 
 use softfinger::config::Config;
+use softfinger::daemon::arbiter::ClientPort;
 use softfinger::daemon::core::{Core, Outbox};
 use softfinger::daemon::housekeeping::Report;
 use softfinger::daemon::run;
@@ -105,7 +106,8 @@ impl VirtualDaemon {
 
     /// The command `setpoint` taken now, as the comms thread takes it: its reply.
     pub fn submit(&mut self, setpoint: &Setpoint) -> SetpointReply {
-        self.core.command(setpoint, self.now_ns, &mut self.out)
+        // Each client id speaks through a port of its own, as each process does.
+        self.core.command(setpoint, ClientPort(u128::from(setpoint.client_id)), self.now_ns, &mut self.out)
     }
 
     /// One loop cycle `periods_late` periods after it was due (0: on time), then the comms ticks
