@@ -152,9 +152,12 @@ fn simulate(
     if let Some(s) = supply_kpa
         && !(s.is_finite() && s > 0.0 && s <= 1000.0)
     {
-        return Err(Failure::Input(format!("--supply-kpa must lie in (0, 1000] kPa, got {s}")));
+        return Err(Failure::Input(format!("--supply-kpa must lie in (0, 1000] kPa, got {s:?}")));
     }
     let supply = supply_kpa.or(scenario.supply_kpa).unwrap_or(config.supply.pressure_kpa);
+    scenario
+        .check_supply(supply)
+        .map_err(|(key, message)| Failure::Input(format!("{scenario_name}: {key}: {message}")))?;
     let law = controller.unwrap_or(finger.controller.law);
     std::fs::create_dir_all(out).map_err(|e| Failure::Runtime(format!("{}: {e}", out.display())))?;
 
@@ -204,11 +207,7 @@ fn simulate(
 fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, out: &Path) -> Result<(), Failure> {
     use softfinger::commission;
     let (text, source_name) = match config_path {
-        Some(path) => (
-            std::fs::read_to_string(path)
-                .map_err(|e| Failure::Input(format!("{}: cannot read: {e}", path.display())))?,
-            path.display().to_string(),
-        ),
+        Some(path) => (softfinger::toml_input::read_file(path).map_err(Failure::input)?, path.display().to_string()),
         None => (SIM_CONFIG.to_owned(), "config/sim.toml (built in)".to_owned()),
     };
     let config = Config::parse(&text, &source_name).map_err(Failure::input)?;
@@ -293,7 +292,11 @@ fn run(
         };
         for &i in &suffering {
             let finger = &config.fingers[i];
-            let scenario = Scenario::resolve(scenario, finger).map_err(Failure::input)?;
+            let name = scenario;
+            let scenario = Scenario::resolve(name, finger).map_err(Failure::input)?;
+            scenario
+                .check_supply(config.supply.pressure_kpa)
+                .map_err(|(key, message)| Failure::Input(format!("{name}: {key}: {message}")))?;
             let inlet = config.plant_params(finger, config.supply.pressure_kpa).valves.inlet.conductance;
             plant_events.extend(scenario.plant_events(inlet).map(|(at_s, event)| (at_s, i, event)));
         }
@@ -303,9 +306,11 @@ fn run(
 
 fn calibrate_table(path: &Path) -> Result<(), Failure> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| Failure::Input(format!("{name}: cannot read: {e}")))?;
+    let text = softfinger::toml_input::read_file(path).map_err(Failure::input)?;
     let points = calibrate::read_table(&text, &name).map_err(Failure::input)?;
     let (fit, dead_zone_mpa) = calibrate::fit_table(&points).map_err(|e| Failure::Input(format!("{name}: {e}")))?;
+    softfinger::config::CalibrationConfig::from_fit(&fit, dead_zone_mpa)
+        .map_err(|e| Failure::Input(format!("{name}: {e}")))?;
     println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &name));
     println!("{}", calibrate::json(&fit, dead_zone_mpa));
     Ok(())

@@ -141,3 +141,82 @@ fn calibrate_fits_table_1_and_reports_errors_by_line() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("bad.csv:3"));
 }
+
+/// One case of `tests/corpus/corpus.toml`.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Case {
+    file: Option<String>,
+    base: Option<String>,
+    replace: Option<[String; 2]>,
+    special: Option<String>,
+    run: String,
+    refused: Option<String>,
+}
+
+/// Runs `fingerd` with `args` in `cwd`, killed if it takes over `within`: a hang fails the case.
+fn fingerd_within(args: &[&str], cwd: &Path, within: std::time::Duration) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fingerd"))
+        .args(args)
+        .current_dir(cwd)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("fingerd runs");
+    let deadline = std::time::Instant::now() + within;
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("fingerd {args:?} still ran after {within:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn the_adversarial_corpus_is_refused_by_name_or_runs() {
+    #[derive(serde::Deserialize)]
+    struct Corpus {
+        case: Vec<Case>,
+    }
+    let corpus: Corpus =
+        toml::from_str(&std::fs::read_to_string(repo_file("tests/corpus/corpus.toml")).unwrap()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for (i, case) in corpus.case.iter().enumerate() {
+        let input = match (&case.file, &case.base, &case.replace, case.special.as_deref()) {
+            (Some(file), None, None, None) => repo_file(file),
+            (None, Some(base), Some([from, to]), None) => {
+                let text = std::fs::read_to_string(repo_file(base)).unwrap();
+                assert!(text.contains(from.as_str()), "case {i}: {base} has no {from:?}");
+                let path = dir.path().join(format!("case-{i}.toml"));
+                std::fs::write(&path, text.replacen(from.as_str(), to, 1)).unwrap();
+                path.display().to_string()
+            }
+            (None, None, None, Some("fifo")) => {
+                let path = dir.path().join(format!("case-{i}.fifo"));
+                assert!(Command::new("mkfifo").arg(&path).status().unwrap().success());
+                path.display().to_string()
+            }
+            (None, None, None, Some("/dev/zero")) => "/dev/zero".to_owned(),
+            _ => panic!("case {i}: give a file, a base and its replace, or a special input"),
+        };
+        let args: Vec<&str> = match case.run.as_str() {
+            "check-config" => vec!["check-config", &input],
+            "simulate" => vec!["simulate", "--scenario", &input, "--out", "out"],
+            "calibrate" => vec!["calibrate", &input],
+            other => panic!("case {i}: no way to run {other:?}"),
+        };
+        let out = fingerd_within(&args, dir.path(), std::time::Duration::from_secs(60));
+        let said = String::from_utf8_lossy(&out.stderr);
+        let what = case.file.as_deref().or(case.base.as_deref()).or(case.special.as_deref()).unwrap_or("?");
+        assert!(!said.contains("panicked"), "case {i} ({what}) panicked: {said}");
+        match &case.refused {
+            Some(words) => {
+                assert_eq!(out.status.code(), Some(2), "case {i} ({what}) is refused with exit 2: {said}");
+                assert!(said.contains(words.as_str()), "case {i} ({what}) should say {words:?}: {said}");
+            }
+            None => assert!(out.status.success(), "case {i} ({what}) runs: {said}"),
+        }
+    }
+}

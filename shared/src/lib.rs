@@ -20,7 +20,10 @@ pub const REASON_LEN: usize = 96;
 /// Most bytes of the configuration text the daemon serves.
 pub const CONFIG_TEXT_LEN: usize = 65536;
 
-/// A finger's name: ASCII letters, digits, `_` or `-`, NUL-padded to `NAME_LEN` bytes.
+/// What a finger name may be, in words.
+pub const NAME_RULE: &str = "1 to 16 ASCII letters, digits, '_' or '-', the first a letter or a digit";
+
+/// A finger's name (`NAME_RULE`), NUL-padded to `NAME_LEN` bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
 pub struct FingerName {
@@ -33,7 +36,7 @@ pub struct NameError(pub String);
 
 impl std::fmt::Display for NameError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:?} is not a finger name (1 to {NAME_LEN} ASCII letters, digits, '_' or '-')", self.0)
+        write!(f, "{:?} is not a finger name ({NAME_RULE})", self.0)
     }
 }
 
@@ -48,8 +51,9 @@ impl FingerName {
     };
 
     pub fn new(name: &str) -> Result<Self, NameError> {
-        let valid = !name.is_empty()
-            && name.len() <= NAME_LEN
+        // A first letter or digit: a name that starts with '-' reads as a flag (`vent --all`).
+        let valid = name.len() <= NAME_LEN
+            && name.bytes().next().is_some_and(|b| b.is_ascii_alphanumeric())
             && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
         if !valid {
             return Err(NameError(name.to_owned()));

@@ -80,6 +80,7 @@ pub fn run(
     }
     drop(held);
     let (fit, dead_zone_mpa) = calibration.fit().map_err(|e| ClientError::Input(e.to_string()))?;
+    softfinger::config::CalibrationConfig::from_fit(&fit, dead_zone_mpa).map_err(ClientError::Input)?;
     println!("{}", calibrate::snippet(&fit, dead_zone_mpa, &format!("{finger} on the rig")));
     println!("{}", calibrate::json(&fit, dead_zone_mpa));
     Ok(())

@@ -14,6 +14,17 @@ use crate::units::kpa_to_pa;
 
 type Failure = (String, String);
 
+/// The shortest `stuck_ms`, ms.
+const MIN_STUCK_MS: f64 = 50.0;
+/// The widest pressure sensor range, kPa gauge (10 MPa: far beyond any soft finger).
+const MAX_SENSOR_RANGE_KPA: f64 = 10_000.0;
+
+/// A chip as `gpiochipN` whether written so or as `/dev/gpiochipN` (a label stays itself: only the
+/// device tells which chip it names, and the backend refuses a line taken twice once it knows).
+fn same_chip(chip: &str) -> &str {
+    chip.strip_prefix("/dev/").unwrap_or(chip)
+}
+
 /// What runs the hand.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -238,15 +249,17 @@ impl Config {
 
     pub(super) fn validate_hardware(&self) -> Result<(), Failure> {
         let h = &self.hardware;
-        for (key, value) in [
-            ("shutdown_vent_ms", h.shutdown_vent_ms),
-            ("zero_settle_ms", h.zero_settle_ms),
-            ("max_zero_kpa", h.max_zero_kpa),
-            ("stuck_ms", h.stuck_ms),
-            ("stale_ms", h.stale_ms),
+        for (key, value, low) in [
+            ("shutdown_vent_ms", h.shutdown_vent_ms, 0.0),
+            ("zero_settle_ms", h.zero_settle_ms, 0.0),
+            ("max_zero_kpa", h.max_zero_kpa, 0.0),
+            // A sensor at rest repeats its conversion for a while: shorter than this, every held
+            // pressure would read as stuck.
+            ("stuck_ms", h.stuck_ms, MIN_STUCK_MS),
+            ("stale_ms", h.stale_ms, 0.0),
         ] {
-            if !(value.is_finite() && (0.0..=60_000.0).contains(&value)) {
-                return Err((format!("hardware.{key}"), format!("must lie in [0, 60000], got {value}")));
+            if !(value.is_finite() && (low..=60_000.0).contains(&value)) {
+                return Err((format!("hardware.{key}"), format!("must lie in [{low}, 60000], got {value:?}")));
             }
         }
         if !(1..=100_000).contains(&h.zero_samples) {
@@ -271,6 +284,12 @@ impl Config {
             if adc.device.is_empty() {
                 return Err((format!("{at}.device"), "must name a device (/dev/spidevB.C or /dev/i2c-N)".into()));
             }
+            if let Some(j) = h.adcs[..i].iter().position(|a| a.device == adc.device && a.address == adc.address) {
+                return Err((
+                    format!("{at}.device"),
+                    format!("{} is already hardware.adc[{j}]'s: one ADC per device (and I2C address)", adc.device),
+                ));
+            }
             if adc.kind.is_spi() {
                 if adc.address.is_some() {
                     return Err((format!("{at}.address"), format!("{:?} is an SPI ADC: it has no address", adc.kind)));
@@ -282,7 +301,7 @@ impl Config {
                     ));
                 }
                 if !(adc.vref_v.is_finite() && (0.25..=5.5).contains(&adc.vref_v)) {
-                    return Err((format!("{at}.vref_v"), format!("must lie in [0.25, 5.5], got {}", adc.vref_v)));
+                    return Err((format!("{at}.vref_v"), format!("must lie in [0.25, 5.5], got {:?}", adc.vref_v)));
                 }
             } else {
                 match adc.address {
@@ -297,7 +316,7 @@ impl Config {
                 }
             }
             if !(adc.sample_hz.is_finite() && (1.0..=100_000.0).contains(&adc.sample_hz)) {
-                return Err((format!("{at}.sample_hz"), format!("must lie in [1, 100000], got {}", adc.sample_hz)));
+                return Err((format!("{at}.sample_hz"), format!("must lie in [1, 100000], got {:?}", adc.sample_hz)));
             }
         }
         if h.backend == BackendKind::Sim {
@@ -317,12 +336,17 @@ impl Config {
         if valves.chip.is_empty() {
             return Err((format!("{at}.valves.chip"), "must name a GPIO chip".into()));
         }
+        for (name, line) in [("k1", &valves.k1), ("k2", &valves.k2)] {
+            if *line == LineId::Name(String::new()) {
+                return Err((format!("{at}.valves.{name}"), "a line's name must not be empty".into()));
+            }
+        }
         if valves.k1 == valves.k2 {
             return Err((format!("{at}.valves.k2"), format!("is K1's {} too", valves.k1)));
         }
         for (j, other) in self.fingers[..i].iter().enumerate() {
             let Some(theirs) = &other.valves else { continue };
-            if theirs.chip != valves.chip {
+            if same_chip(&theirs.chip) != same_chip(&valves.chip) {
                 continue;
             }
             for (name, line) in [("k1", &valves.k1), ("k2", &valves.k2)] {
@@ -359,6 +383,12 @@ impl Config {
             }
         }
         positive(format!("{at}.sensor.range_kpa"), sensor.range_kpa)?;
+        if sensor.range_kpa > MAX_SENSOR_RANGE_KPA {
+            return Err((
+                format!("{at}.sensor.range_kpa"),
+                format!("must be at most {MAX_SENSOR_RANGE_KPA} kPa, got {:?}", sensor.range_kpa),
+            ));
+        }
         if sensor.range_kpa < finger.limits.max_pressure_kpa {
             return Err((
                 format!("{at}.sensor.range_kpa"),
@@ -369,10 +399,10 @@ impl Config {
             ));
         }
         if !(sensor.divider.is_finite() && sensor.divider > 0.0 && sensor.divider <= 1.0) {
-            return Err((format!("{at}.sensor.divider"), format!("must lie in (0, 1], got {}", sensor.divider)));
+            return Err((format!("{at}.sensor.divider"), format!("must lie in (0, 1], got {:?}", sensor.divider)));
         }
         if !(sensor.tolerance_v.is_finite() && sensor.tolerance_v >= 0.0) {
-            return Err((format!("{at}.sensor.tolerance_v"), format!("must be ≥ 0, got {}", sensor.tolerance_v)));
+            return Err((format!("{at}.sensor.tolerance_v"), format!("must be ≥ 0, got {:?}", sensor.tolerance_v)));
         }
         if !(sensor.volts_at_zero.is_finite()
             && sensor.volts_at_full.is_finite()
@@ -382,7 +412,7 @@ impl Config {
             return Err((
                 format!("{at}.sensor.volts_at_full"),
                 format!(
-                    "the output band must satisfy 0 ≤ volts_at_zero − tolerance_v < volts_at_full, got {} and {} ± {}",
+                    "the output band must satisfy 0 ≤ volts_at_zero − tolerance_v < volts_at_full, got {:?} and {:?} ± {:?}",
                     sensor.volts_at_zero, sensor.volts_at_full, sensor.tolerance_v
                 ),
             ));

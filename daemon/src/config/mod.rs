@@ -10,7 +10,7 @@ mod validate;
 use serde::Deserialize;
 
 use crate::control::input_shaper::ShaperKind;
-use crate::model::angle_map::AngleMap;
+use crate::model::angle_map::{AngleMap, QuadraticFit};
 use crate::rt::hand_loop::SafeAction;
 use crate::toml_input::{InputError, Source, read_file};
 use schema::{Range, config_table};
@@ -138,6 +138,27 @@ config_table! {
         /// asks for a small pressure), MPa. The map must increase at the dead zone, and the dead
         /// zone lie below `limits.max_pressure_kpa`.
         dead_zone_mpa: f64 = 0.05, Range::Within(0.0, 1.0);
+    }
+}
+
+impl CalibrationConfig {
+    /// The calibration a fit gives, if the configuration would take it: every number finite and
+    /// in its range, and the map increasing (`fingerd calibrate` and `fingerctl calibrate-angle`
+    /// print no calibration that `check-config` would refuse).
+    pub fn from_fit(fit: &QuadraticFit, dead_zone_mpa: f64) -> Result<Self, String> {
+        if !(fit.r2.is_finite() && fit.rmse_deg.is_finite()) {
+            return Err(format!(
+                "the points do not fit θ = μ1·p² + μ2·p (R² {:?}, RMSE {:?} deg): check the table's angles",
+                fit.r2, fit.rmse_deg
+            ));
+        }
+        let calibration = Self { mu1: fit.mu1, mu2: fit.mu2, dead_zone_mpa };
+        calibration
+            .check_ranges(&|key| format!("calibration.{key}"))
+            .map_err(|(key, message)| format!("the fit is no calibration a configuration takes: {key} {message}"))?;
+        AngleMap::from_calibration(fit.mu1, fit.mu2, dead_zone_mpa)
+            .map_err(|e| format!("the fit is no calibration a configuration takes: {e}"))?;
+        Ok(calibration)
     }
 }
 

@@ -11,15 +11,24 @@ pub(super) fn positive(key: String, value: f64) -> Result<(), Failure> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err((key, format!("must be a finite number > 0, got {value}")))
+        Err((key, format!("must be a finite number > 0, got {value:?}")))
     }
+}
+
+/// `value` (at `key`) within [`low`, `high`], where `low` is the value of another key, `low_key`:
+/// a `low` above `high` is that key's error (an empty range is no range to ask for).
+fn above(key: String, value: f64, (low_key, low): (String, f64), high: f64) -> Result<(), Failure> {
+    if low > high {
+        return Err((low_key, format!("must be at most {high:?} ({key} lies between it and {high:?}), got {low:?}")));
+    }
+    within(key, value, low, high)
 }
 
 pub(super) fn within(key: String, value: f64, low: f64, high: f64) -> Result<(), Failure> {
     if value.is_finite() && value >= low && value <= high {
         Ok(())
     } else {
-        Err((key, format!("must lie in [{low}, {high}], got {value}")))
+        Err((key, format!("must lie in [{low}, {high}], got {value:?}")))
     }
 }
 
@@ -64,10 +73,9 @@ impl Config {
 impl FingerConfig {
     fn validate(&self, at: &str, config: &Config) -> Result<(), Failure> {
         if softfinger_shared::FingerName::new(&self.name).is_err() {
-            let limit = softfinger_shared::NAME_LEN;
             return Err((
                 format!("{at}.name"),
-                format!("must be 1 to {limit} ASCII letters, digits, '_' or '-', got {:?}", self.name),
+                format!("must be {}, got {:?}", softfinger_shared::NAME_RULE, self.name),
             ));
         }
         self.calibration.check_ranges(&|key| format!("{at}.calibration.{key}"))?;
@@ -76,7 +84,12 @@ impl FingerConfig {
         self.controller.check_ranges(&|key| format!("{at}.controller.{key}"))?;
         self.diagnosis.check_ranges(&|key| format!("{at}.diagnosis.{key}"))?;
         let d = &self.diagnosis;
-        within(format!("{at}.diagnosis.leak_fault"), d.leak_fault, d.leak_warn, 10.0)?;
+        above(
+            format!("{at}.diagnosis.leak_fault"),
+            d.leak_fault,
+            (format!("{at}.diagnosis.leak_warn"), d.leak_warn),
+            10.0,
+        )?;
         let c = &self.calibration;
         let map = AngleMap::from_calibration(c.mu1, c.mu2, c.dead_zone_mpa)
             .map_err(|e| (format!("{at}.calibration"), e.to_string()))?;
@@ -90,7 +103,12 @@ impl FingerConfig {
                 ),
             ));
         }
-        within(format!("{at}.limits.max_angle_deg"), l.max_angle_deg, l.min_angle_deg, 360.0)?;
+        above(
+            format!("{at}.limits.max_angle_deg"),
+            l.max_angle_deg,
+            (format!("{at}.limits.min_angle_deg"), l.min_angle_deg),
+            360.0,
+        )?;
         let full_scale_kpa = config.finger_plant(self).sensor_full_scale_kpa;
         if full_scale_kpa < l.max_pressure_kpa {
             // A sensor that saturates below the limit reads "not there yet" while the chamber fills on.
@@ -126,7 +144,12 @@ impl FingerConfig {
             1.0,
             0.5 * nyquist_rad_s,
         )?;
-        within(format!("{at}.controller.max_learned_min_on_ms"), g.max_learned_min_on_ms, m.valve_min_on_ms, 100.0)?;
+        above(
+            format!("{at}.controller.max_learned_min_on_ms"),
+            g.max_learned_min_on_ms,
+            (format!("{at}.model.valve_min_on_ms"), m.valve_min_on_ms),
+            100.0,
+        )?;
         let radius =
             error_spectral_radius(g.observer_bandwidth_rad_s, g.beta1, g.beta2, 1.0 / config.control_loop.rate_hz);
         if radius >= 0.999 {

@@ -1,7 +1,7 @@
 //! Simulation scenarios: the built-in `step`, `sine` and `leak` of the paper, and scenario files
 //! (TOML, see `config/README.md`), validated against the finger they will run on.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::FingerConfig;
 use crate::model::leak::Leaks;
@@ -10,7 +10,7 @@ use crate::toml_input::{InputError, Source, read_file};
 use crate::units::kpa_to_pa;
 
 /// An angle step.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SetpointEvent {
     pub at_s: f64,
@@ -18,7 +18,7 @@ pub struct SetpointEvent {
 }
 
 /// A sine setpoint that overrides the steps in [from_s, to_s).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SineWindow {
     pub from_s: f64,
@@ -30,7 +30,7 @@ pub struct SineWindow {
 
 /// A leak that opens at `at_s`: an orifice sized as a fraction of the supply valve's conductance, or
 /// a constant mass flow.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct LeakEvent {
     pub at_s: f64,
@@ -39,7 +39,7 @@ pub struct LeakEvent {
 }
 
 /// What a fault entry does to the plant (`kind` in a scenario file).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FaultKind {
     K1StuckClosed,
@@ -55,7 +55,7 @@ pub enum FaultKind {
 }
 
 /// A fault that the plant suffers from `at_s` to the end of the run.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultEvent {
     pub at_s: f64,
@@ -83,7 +83,7 @@ impl FaultEvent {
 }
 
 /// A scenario as read from a file.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     pub name: Option<String>,
@@ -173,10 +173,10 @@ impl Scenario {
     fn validate(&self, finger: &FingerConfig) -> Result<(), (String, String)> {
         let d = self.duration_s;
         if !(d.is_finite() && d > 0.0) {
-            return Err(("duration_s".into(), format!("must be a finite number > 0, got {d}")));
+            return Err(("duration_s".into(), format!("must be a finite number > 0, got {d:?}")));
         }
         if d > 3600.0 {
-            return Err(("duration_s".into(), format!("must be at most 3600 s, got {d}")));
+            return Err(("duration_s".into(), format!("must be at most 3600 s, got {d:?}")));
         }
         if let Some(name) = &self.name
             && (name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c)))
@@ -186,13 +186,13 @@ impl Scenario {
         if let Some(supply) = self.supply_kpa
             && !(supply.is_finite() && supply > 0.0 && supply <= 1000.0)
         {
-            return Err(("supply_kpa".into(), format!("must lie in (0, 1000] kPa, got {supply}")));
+            return Err(("supply_kpa".into(), format!("must lie in (0, 1000] kPa, got {supply:?}")));
         }
         let time = |key: String, t: f64| -> Result<(), (String, String)> {
             if t.is_finite() && (0.0..d).contains(&t) {
                 Ok(())
             } else {
-                Err((key, format!("must lie in [0, duration_s = {d}), got {t}")))
+                Err((key, format!("must lie in [0, duration_s = {d}), got {t:?}")))
             }
         };
         let limits = &finger.limits;
@@ -221,14 +221,17 @@ impl Scenario {
             if !(s.to_s.is_finite() && s.to_s > s.from_s && s.to_s <= d) {
                 return Err((
                     format!("sine[{i}].to_s"),
-                    format!("must lie in (from_s, duration_s = {d}], got {}", s.to_s),
+                    format!("must lie in (from_s, duration_s = {d}], got {:?}", s.to_s),
                 ));
             }
             if !(s.amp_deg.is_finite() && s.amp_deg >= 0.0) {
-                return Err((format!("sine[{i}].amp_deg"), format!("must be a finite number ≥ 0, got {}", s.amp_deg)));
+                return Err((
+                    format!("sine[{i}].amp_deg"),
+                    format!("must be a finite number ≥ 0, got {:?}", s.amp_deg),
+                ));
             }
             if !(s.freq_hz.is_finite() && s.freq_hz >= 0.0 && s.freq_hz <= 20.0) {
-                return Err((format!("sine[{i}].freq_hz"), format!("must lie in [0, 20] Hz, got {}", s.freq_hz)));
+                return Err((format!("sine[{i}].freq_hz"), format!("must lie in [0, 20] Hz, got {:?}", s.freq_hz)));
             }
             angle(format!("sine[{i}].bias_deg"), s.bias_deg)?;
             angle(format!("sine[{i}].amp_deg"), s.bias_deg + s.amp_deg)
@@ -239,11 +242,14 @@ impl Scenario {
             match (l.conductance_ratio, l.mass_flow_kg_s) {
                 (Some(r), None) if r.is_finite() && (0.0..=1.0).contains(&r) => {}
                 (Some(r), None) => {
-                    return Err((format!("leak[{i}].conductance_ratio"), format!("must lie in [0, 1], got {r}")));
+                    return Err((format!("leak[{i}].conductance_ratio"), format!("must lie in [0, 1], got {r:?}")));
                 }
                 (None, Some(m)) if m.is_finite() && (0.0..=1e-3).contains(&m) => {}
                 (None, Some(m)) => {
-                    return Err((format!("leak[{i}].mass_flow_kg_s"), format!("must lie in [0, 1e-3] kg/s, got {m}")));
+                    return Err((
+                        format!("leak[{i}].mass_flow_kg_s"),
+                        format!("must lie in [0, 1e-3] kg/s, got {m:?}"),
+                    ));
                 }
                 _ => {
                     return Err((
@@ -269,17 +275,38 @@ impl Scenario {
             if let Some(to) = f.to_kpa {
                 let supply = supply_kpa.unwrap_or(1000.0);
                 if !(to.is_finite() && (0.0..supply).contains(&to)) {
-                    return Err((key("to_kpa"), format!("must lie in [0, {supply}) kPa (below the supply), got {to}")));
+                    return Err((
+                        key("to_kpa"),
+                        format!("must lie in [0, {supply}) kPa (below the supply), got {to:?}"),
+                    ));
                 }
             }
             if f.kind == FaultKind::SensorOffsetKpa {
                 match f.offset_kpa {
                     None => return Err((key("offset_kpa"), "a sensor_offset_kpa fault needs offset_kpa".into())),
                     Some(offset) if !(offset.is_finite() && offset.abs() <= 1000.0) => {
-                        return Err((key("offset_kpa"), format!("must lie in [-1000, 1000] kPa, got {offset}")));
+                        return Err((key("offset_kpa"), format!("must lie in [-1000, 1000] kPa, got {offset:?}")));
                     }
                     Some(_) => {}
                 }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks what depends on the supply the scenario runs at (its own, or the configuration's):
+    /// a supply loss must lower it.
+    pub fn check_supply(&self, supply_kpa: f64) -> Result<(), (String, String)> {
+        for (i, f) in self.faults.iter().enumerate() {
+            if let Some(to) = f.to_kpa
+                && to >= supply_kpa
+            {
+                return Err((
+                    format!("fault[{i}].to_kpa"),
+                    format!(
+                        "must lie below the supply it runs at ({supply_kpa:?} kPa): a supply loss lowers it, got {to:?}"
+                    ),
+                ));
             }
         }
         Ok(())

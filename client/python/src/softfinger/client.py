@@ -407,8 +407,15 @@ class Hand:
 
     def send(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> int:
         """Sends a command without waiting for its verdict; returns its sequence number."""
-        if not (0 < len(finger) <= wire.NAME_LEN and all(c.isascii() and (c.isalnum() or c in "_-") for c in finger)):
-            raise ValueError(f"{finger!r} is not a finger name (1 to 16 ASCII letters, digits, '_' or '-')")
+        if not (
+            0 < len(finger) <= wire.NAME_LEN
+            and finger[0].isascii()
+            and finger[0].isalnum()
+            and all(c.isascii() and (c.isalnum() or c in "_-") for c in finger)
+        ):
+            raise ValueError(
+                f"{finger!r} is not a finger name (1 to 16 ASCII letters, digits, '_' or '-', the first a letter or a digit)"
+            )
         client, ready = self._ports()
         self._collect()
         self._sequence += 1
