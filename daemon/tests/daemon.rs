@@ -422,6 +422,12 @@ fn a_second_daemon_and_a_stopped_one_are_named_for_what_they_are() {
     assert!(matches!(stopped, ClientError::NotResponding { .. }), "{stopped}");
     assert!(stopped.to_string().contains("is not responding"), "{stopped}");
     first.connect();
+    // The pause (at least the 800 ms the client waited) is in the daemon's log once it runs again.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while !first.log().contains("the daemon did not run for") {
+        assert!(Instant::now() < deadline, "no log line of the pause: {}", first.log());
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let (exit, _, log) = first.terminate();
     assert!(exit.success(), "{log}");
 }

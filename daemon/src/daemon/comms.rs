@@ -37,6 +37,9 @@ const STATUS_TICKS: u64 = 100;
 const STATS_LOG_TICKS: u64 = 10_000;
 /// How often what dead clients left behind is removed, in ticks (5 s).
 const CLEANUP_TICKS: u64 = 5_000;
+/// A wait of the comms thread longer than this is a pause of the daemon, logged (its waits last a
+/// tick, ten at most).
+const PAUSE_NS: u64 = 500_000_000;
 
 /// What a protocol-1 client is told about each of its setpoints.
 const RETIRED: &str = "protocol 1 (pub-sub `setpoint`) is retired: send requests on `command` (protocol 2)";
@@ -269,6 +272,7 @@ pub fn serve<C: Clock>(
     let ready = waitset.attach_notification(&ports.command_ready).map_err(fail("waitset", instance))?;
     let tick = waitset.attach_interval(TICK).map_err(fail("waitset", instance))?;
     let mut ticks: u64 = 0;
+    let mut last_wake_ns = clock.now_ns();
     notify(ports, event::STARTED, &mut counters);
     while !stop.load(Ordering::Relaxed) {
         let (mut woken, mut ticked) = (false, false);
@@ -291,6 +295,10 @@ pub fn serve<C: Clock>(
         // without notifying is still served within a tick.
         answer_commands(ports, core, log, clock, &mut counters);
         let now = clock.now_ns();
+        if now.saturating_sub(last_wake_ns) > PAUSE_NS {
+            let _ = log.send(Report::Paused { ms: (now - last_wake_ns) / 1_000_000 });
+        }
+        last_wake_ns = now;
         if !ticked {
             continue;
         }

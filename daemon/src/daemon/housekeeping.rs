@@ -17,6 +17,9 @@ pub enum Report {
     Faults { finger: String, flags: u32 },
     /// A finger's owner changed (0: none).
     Owner { finger: String, client_id: u64 },
+    /// The comms thread did not run for this long: the process was stopped (SIGSTOP, a debugger)
+    /// or starved, and the loop with it.
+    Paused { ms: u64 },
 }
 
 /// Starts the housekeeping thread; it ends when every sender is dropped.
@@ -50,6 +53,10 @@ fn write_log(reports: &Receiver<Report>) {
                     "fault latched ({why}): the finger is at its safe action until clear-fault"
                 )
             }
+            Report::Paused { ms } => tracing::warn!(
+                ms,
+                "the daemon did not run for {ms} ms (stopped, or starved of CPU): clients saw no status meanwhile"
+            ),
             Report::Owner { finger, client_id: 0 } => tracing::info!(finger, "released: vented"),
             Report::Owner { finger, client_id } => {
                 tracing::info!(finger, client = format_args!("{client_id:#x}"), "taken")
