@@ -2,17 +2,20 @@
 //! live: per finger its telemetry (decimated to `--rate-hz`), the loop's timing, the status and the
 //! daemon's events, as JSON with JSON schemas. With `--allow-commands`, Foxglove may publish
 //! commands on `/softfinger/command`; they are sent to the daemon like any client's (the same
-//! arbitration, priorities and leases), and each verdict comes back on `/softfinger/command_reply`.
-//! Without it the server does not offer client publishing, and any message is dropped.
+//! arbitration), at a priority of at most `MAX_PRIORITY`, and each verdict comes back on
+//! `/softfinger/command_reply`. A setpoint without a lease of its own is held by the bridge under
+//! `HOLD_LEASE_MS`, renewed while it runs: when the bridge stops or dies, the finger goes to its
+//! safe action. Without `--allow-commands` the server does not offer client publishing, and any
+//! message is dropped.
 
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use foxglove::websocket::{Capability, Client, ClientChannel, ServerListener};
 use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use serde_json::json;
-use softfinger_client::{ClientError, Hand, event};
+use softfinger_client::{ClientError, Hand, event, setpoint_kind};
 
 use crate::receive;
 use softfinger_client::json::{
@@ -24,6 +27,74 @@ use softfinger_client::json::{fingers, status_json};
 /// Where Foxglove publishes commands, and where their verdicts go.
 pub const COMMAND_TOPIC: &str = "/softfinger/command";
 pub const COMMAND_REPLY_TOPIC: &str = "/softfinger/command_reply";
+
+/// The highest priority a command from Foxglove may carry: whoever reaches the port may send one,
+/// so it may not outrank what the hand's own clients use (a vent is anyone's anyway).
+pub const MAX_PRIORITY: u8 = 100;
+/// The lease under which the bridge holds a finger for a Foxglove setpoint with none of its own,
+/// and the longest a setpoint may ask for.
+pub const HOLD_LEASE_MS: u32 = 250;
+
+/// A finger the bridge holds for a Foxglove setpoint, renewing its lease.
+struct Hold {
+    finger: String,
+    kind: u8,
+    value: f64,
+    priority: u8,
+    renewed: Instant,
+}
+
+/// The fingers held for Foxglove.
+#[derive(Default)]
+struct Holds(Vec<Hold>);
+
+impl Holds {
+    /// Sends a command from Foxglove: a setpoint without a lease is held, a vent ends the hold.
+    fn command(&mut self, hand: &mut Hand, c: &JsonCommand) -> Result<(), String> {
+        let finger = c.finger.as_deref().ok_or("name the finger: \"finger\": \"index\"")?;
+        let (kind, value) = c.kind().map_err(|e| e.to_string())?;
+        if c.priority > MAX_PRIORITY {
+            return Err(format!(
+                "priority {} is above {MAX_PRIORITY}, the most a command from Foxglove may carry",
+                c.priority
+            ));
+        }
+        if c.lease_ms > HOLD_LEASE_MS {
+            return Err(format!(
+                "lease_ms must lie in [0, {HOLD_LEASE_MS}] (0: held while the bridge runs), got {}",
+                c.lease_ms
+            ));
+        }
+        let held = kind != setpoint_kind::VENT && c.lease_ms == 0;
+        self.0.retain(|h| h.finger != finger);
+        hand.command(finger, kind, value, c.priority, if held { HOLD_LEASE_MS } else { c.lease_ms })
+            .map_err(|e| e.to_string())?;
+        if held {
+            self.0.push(Hold { finger: finger.to_owned(), kind, value, priority: c.priority, renewed: Instant::now() });
+        }
+        Ok(())
+    }
+
+    /// Renews the leases a quarter of which has passed; returns the fingers whose renewal was
+    /// refused (another client took them), with why: they are no longer held.
+    fn renew(&mut self, hand: &mut Hand) -> Vec<(String, String)> {
+        let mut lost = Vec::new();
+        self.0.retain_mut(|h| {
+            if h.renewed.elapsed() < Duration::from_millis(u64::from(HOLD_LEASE_MS / 4)) {
+                return true;
+            }
+            h.renewed = Instant::now();
+            match hand.command(&h.finger, h.kind, h.value, h.priority, HOLD_LEASE_MS) {
+                Ok(()) => true,
+                Err(e) => {
+                    lost.push((h.finger.clone(), e.to_string()));
+                    false
+                }
+            }
+        });
+        lost
+    }
+}
 
 /// Hands what Foxglove publishes to the thread that owns the iceoryx2 ports.
 struct Listener {
@@ -84,6 +155,13 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
         rate_hz,
         if allow_commands { "allowed" } else { "refused" }
     );
+    let loopback = host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback());
+    if allow_commands && !loopback {
+        eprintln!(
+            "fingerctl: warning: anyone who reaches {host}:{} may command the hand (at priority {MAX_PRIORITY} at most)",
+            server.port()
+        );
+    }
     let telemetry = hand.telemetry()?;
     let events = hand.events()?;
     let offset_ns = wall_offset_ns();
@@ -91,6 +169,7 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
     let decimation_ns = (1e9 / rate_hz) as u64;
     let (mut t0, mut last_sent_ns, mut last_status_cycles) = (None, 0u64, 0u64);
     let mut faults = FaultWatch::default();
+    let mut holds = Holds::default();
     loop {
         while let Some(sample) = receive(&telemetry)? {
             let t0 = *t0.get_or_insert(sample.t_ns);
@@ -122,17 +201,21 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
                 );
             }
         }
+        let now_ns = softfinger_client::monotonic_ns();
+        for (finger, why) in holds.renew(&mut hand) {
+            let reply = json!({ "command": format!("(holding {finger})"), "accepted": false, "reason": why });
+            log(&reply_channel, &reply, wall(now_ns));
+        }
         while let Ok(payload) = commands.try_recv() {
             let text = String::from_utf8_lossy(&payload).into_owned();
-            let verdict = serde_json::from_str::<JsonCommand>(&text).map_err(|e| e.to_string()).and_then(|c| {
-                let finger = c.finger.as_deref().ok_or("name the finger: \"finger\": \"index\"")?;
-                let (kind, value) = c.kind().map_err(|e| e.to_string())?;
-                hand.command(finger, kind, value, c.priority, c.lease_ms).map_err(|e| e.to_string())
-            });
+            let verdict = serde_json::from_str::<JsonCommand>(&text)
+                .map_err(|e| e.to_string())
+                .and_then(|c| holds.command(&mut hand, &c));
             if verdict.as_ref().is_err_and(|e| e.contains("restarted")) {
-                // The daemon restarted: commands go to the new one from now on.
+                // The daemon restarted: commands go to the new one from now on, and it holds nothing.
                 let instance = hand.instance().to_owned();
                 hand = Hand::connect(&instance)?;
+                holds = Holds::default();
             }
             let reply =
                 json!({ "command": text, "accepted": verdict.is_ok(), "reason": verdict.err().unwrap_or_default() });

@@ -1,7 +1,8 @@
 """`fingerctl foxglove` against a WebSocket client that speaks Foxglove's protocol (written here on
 PyPI's `websockets`, not the project's code): the channels it advertises, JSON messages at the
 requested rate on a subscription, commands refused unless `--allow-commands`, and with it a
-published setpoint that reaches its angle through the daemon's arbitration."""
+published setpoint that reaches its angle through the daemon's arbitration, a priority above 100
+refused, and the finger free once the bridge is gone."""
 
 from __future__ import annotations
 
@@ -124,3 +125,15 @@ def test_foxglove_sees_every_finger_at_its_rate_and_commands_only_when_allowed(
         if abs(sample.finger[i].theta_true_deg - 30.0) < LIVE_TOLERANCE_DEG or time.monotonic() > deadline:
             break
     assert abs(sample.finger[i].theta_true_deg - 30.0) < LIVE_TOLERANCE_DEG, "the published setpoint reached its angle"
+
+    # No higher than priority 100 from Foxglove; and the finger is the bridge's only while it runs.
+    outranking = asyncio.run(session(
+        bridges[1].url, ["/softfinger/command_reply"], {"finger": "index", "angle_deg": 20.0, "priority": 255}, 1.0
+    ))
+    replies = outranking["received"]["/softfinger/command_reply"]
+    assert replies and not replies[0]["accepted"] and "above 100" in replies[0]["reason"], replies
+    assert hand.status().fingers[i].owner_priority == 2, "the held setpoint stands"
+    bridges[1].stop()
+    stopped = time.monotonic()
+    assert eventually(lambda: hand.status().fingers[i].owner_client_id == 0, 3.0), "the hold ends with the bridge"
+    print(f"index released {time.monotonic() - stopped:.3f} s after the bridge was killed (lease 0.25 s)")
