@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterator
 
+import iceoryx2 as iox2
 import pytest
 
 import softfinger
@@ -220,6 +221,27 @@ def test_a_stream_and_a_telemetry_reader_stop_when_their_daemon_is_killed(daemon
     assert noticed_s < 3.0 and stream_s < 3.0
     with pytest.raises(softfinger.DaemonGone):
         stream.close()
+
+
+def test_a_commander_vents_with_every_status_and_telemetry_slot_taken(daemon: Daemon) -> None:
+    first = daemon.connect()
+    watchers = [first] + [daemon.connect() for _ in range(15)]
+    streams = [hand.telemetry(timeout_s=5.0) for hand in watchers]
+    for samples in streams:
+        next(samples)
+    with pytest.raises(iox2.SubscriberCreateError):
+        softfinger.connect(daemon.instance)
+    commander = softfinger.Commander(daemon.instance)
+    commander.set("index", 30.0, priority=3)
+    index = first.index("index")
+    assert eventually(lambda: first.status().fingers[index].owner_priority == 3, 3.0), "set through the crowd"
+    commander.vent()
+    assert eventually(
+        lambda: all(f.mode == Mode.VENTED and f.owner_client_id == 0 for f in first.status().fingers), 3.0
+    ), "one vent of every finger"
+    with pytest.raises(softfinger.Refused) as refused:
+        commander.set("index", 500.0)
+    assert refused.value.code == Reason.OUT_OF_LIMITS
 
 
 def test_the_daemon_serves_its_configuration(daemon: Daemon) -> None:

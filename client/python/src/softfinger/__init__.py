@@ -5,6 +5,7 @@ from softfinger._wire import PROTOCOL_VERSION, Status, Telemetry
 from softfinger.client import (
     FAULT_NAMES,
     LEASE_EXPIRED,
+    Commander,
     DaemonGone,
     DaemonRestarted,
     Event,
@@ -30,6 +31,7 @@ __all__ = [
     "FAULT_NAMES",
     "LEASE_EXPIRED",
     "PROTOCOL_VERSION",
+    "Commander",
     "DaemonGone",
     "DaemonRestarted",
     "Event",

@@ -206,6 +206,163 @@ LOOK_INTERVAL_S = 0.05
 SILENCE_BEFORE_GIVING_UP_S = 2.0
 
 
+def _node(config: "iox2.config.Config") -> "iox2.Node":
+    return (
+        iox2.NodeBuilder.new()
+        .config(config)
+        .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+        .create(iox2.ServiceType.Ipc)
+    )
+
+
+def _live_daemon(config: "iox2.config.Config") -> bool:
+    """Whether a live iceoryx2 node named `fingerd` of another process exists on the instance."""
+    for state in iox2.Node.list(iox2.ServiceType.Ipc, config):
+        if isinstance(state, iox2.NodeState.Alive):
+            details = state._0.details
+            if details is not None and details.name.as_str() == "fingerd" and details.process_id != os.getpid():
+                return True
+    return False
+
+
+def _finger_name(finger: str) -> "wire.FingerName":
+    if not (
+        0 < len(finger) <= wire.NAME_LEN
+        and finger[0].isascii()
+        and finger[0].isalnum()
+        and all(c.isascii() and (c.isalnum() or c in "_-") for c in finger)
+    ):
+        raise ValueError(
+            f"{finger!r} is not a finger name (1 to 16 ASCII letters, digits, '_' or '-', the first a letter or a digit)"
+        )
+    return wire.FingerName.of(finger)
+
+
+# Every finger, for a vent (`Commander.vent()`): no finger can be named so.
+ALL_FINGERS = "*"
+# The epoch of a command for whichever run of the daemon answers it; it may carry no lease.
+UNBOUND_EPOCH = 0
+
+
+class _Commands:
+    """The command ports of a connection (a `command` client, a `command_ready` notifier) and the
+    verdicts that came back."""
+
+    def __init__(self, node: "iox2.Node", instance: str) -> None:
+        try:
+            command = _service(node, "command").request_response(wire.Setpoint, wire.SetpointReply).open()
+            ready = _service(node, "command_ready").event().open()
+        except (iox2.RequestResponseOpenError, iox2.EventOpenError) as e:
+            raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
+        self._client = command.client_builder().create()
+        self._ready = ready.notifier_builder().create()
+        self._pending: deque[tuple[int, Any]] = deque()
+        self.answered: deque[wire.SetpointReply] = deque(maxlen=64)
+
+    def send(
+        self, finger: "wire.FingerName", kind: Kind, value: float, priority: int, lease_ms: int, ids: tuple[int, int], epoch: int
+    ) -> None:
+        """Sends a command of client `ids[0]` with sequence `ids[1]`, stamped now."""
+        setpoint = wire.Setpoint(
+            version=wire.PROTOCOL_VERSION,
+            kind=int(kind),
+            priority=priority,
+            lease_ms=lease_ms,
+            finger=finger,
+            client_id=ids[0],
+            sequence=ids[1],
+            timestamp_ns=_monotonic_ns(),
+            angle_deg=value if kind == Kind.ANGLE else 0.0,
+            pressure_kpa=value if kind == Kind.PRESSURE else 0.0,
+            epoch=epoch,
+        )
+        if len(self._pending) == 8:
+            # The oldest verdict is forgotten; the daemon still judges that command.
+            self._pending.popleft()[1].delete()
+        self._pending.append((ids[1], self._client.send_copy(setpoint)))
+        self._ready.notify()
+
+    def collect(self) -> None:
+        """Moves the verdicts that have arrived to `answered`."""
+        still: deque[tuple[int, Any]] = deque()
+        for sequence, pending in self._pending:
+            response = pending.receive()
+            if response is None:
+                still.append((sequence, pending))
+                continue
+            self.answered.append(_copy(response.payload(), wire.SetpointReply))
+            response.delete()
+            pending.delete()
+        self._pending = still
+
+    def take(self, sequence: int) -> Optional[wire.SetpointReply]:
+        """The verdict on `sequence`, if it has arrived."""
+        self.collect()
+        for reply in list(self.answered):
+            if reply.sequence == sequence:
+                self.answered.remove(reply)
+                return reply
+        return None
+
+
+def _outcome(reply: wire.SetpointReply, instance: str) -> None:
+    if reply.accepted == 1:
+        return
+    if reply.reason_code == Reason.DAEMON_RESTARTED:
+        raise DaemonRestarted(f"fingerd on {instance!r} restarted since this client connected")
+    raise Refused(reply.reason_code, reply.reason_text())
+
+
+class Commander:
+    """A connection that only commands: it takes no status, telemetry or event slot, so that a hand
+    watched by as many observers as the daemon allows can still be commanded, vented above all.
+    Its commands are for whichever run of the daemon answers them (epoch 0) and carry no lease: a
+    client that streams or holds a finger under a lease watches the status, and is a `Hand`."""
+
+    def __init__(self, instance: Optional[str] = None) -> None:
+        self.instance = instance or os.environ.get("SOFTFINGER_INSTANCE", DEFAULT_INSTANCE)
+        self._config = _config(self.instance)
+        self._node = _node(self._config)
+        self._commands = _Commands(self._node, self.instance)
+        if not _live_daemon(self._config):
+            raise NoDaemon(f"no fingerd is running on instance {self.instance!r} (its services are a dead one's)")
+        self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
+        self._sequence = 0
+
+    def command(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1) -> None:
+        """Sends a command and waits up to a second for its verdict (polling: no listener)."""
+        self._command(_finger_name(finger), kind, value, priority)
+
+    def _command(self, finger: "wire.FingerName", kind: Kind, value: float, priority: int) -> None:
+        self._sequence += 1
+        self._commands.send(finger, kind, value, priority, 0, (self.client_id, self._sequence), UNBOUND_EPOCH)
+        deadline = time.monotonic() + 1.0
+        while (reply := self._commands.take(self._sequence)) is None:
+            if time.monotonic() >= deadline:
+                if _live_daemon(self._config):
+                    raise NotResponding(f"fingerd on {self.instance!r} is not responding (no verdict in 1 s)")
+                raise DaemonGone(f"fingerd on {self.instance!r} has gone (no verdict, no daemon)")
+            time.sleep(0.001)
+        _outcome(reply, self.instance)
+
+    def set(self, finger: str, angle_deg: float, priority: int = 1) -> None:
+        """Takes `finger` to `angle_deg`; it stays there until replaced."""
+        self.command(finger, Kind.ANGLE, angle_deg, priority)
+
+    def set_pressure(self, finger: str, pressure_kpa: float, priority: int = 1) -> None:
+        """Holds `finger`'s chamber at `pressure_kpa` gauge."""
+        self.command(finger, Kind.PRESSURE, pressure_kpa, priority)
+
+    def vent(self, finger: Optional[str] = None) -> None:
+        """Vents `finger`, or every finger (one command)."""
+        name = wire.FingerName.of(ALL_FINGERS) if finger is None else _finger_name(finger)
+        self._command(name, Kind.VENT, 0.0, 255)
+
+    def clear_fault(self, finger: str) -> None:
+        """Clears `finger`'s latched faults."""
+        self.command(finger, Kind.CLEAR_FAULT, priority=255)
+
+
 def connect(instance: Optional[str] = None, timeout_s: float = 1.0) -> "Hand":
     """Connects to the daemon of `instance` (default: $SOFTFINGER_INSTANCE, else "softfinger")."""
     return Hand(instance or os.environ.get("SOFTFINGER_INSTANCE", DEFAULT_INSTANCE), timeout_s)
@@ -217,12 +374,7 @@ class Hand:
     def __init__(self, instance: str, timeout_s: float = 1.0, epoch: Optional[int] = None) -> None:
         self.instance = instance
         self._config = _config(instance)
-        self._node = (
-            iox2.NodeBuilder.new()
-            .config(self._config)
-            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
-            .create(iox2.ServiceType.Ipc)
-        )
+        self._node = _node(self._config)
         try:
             self._status = _service(self._node, "status").publish_subscribe(wire.Status).open()
         except iox2.PublishSubscribeOpenError as e:
@@ -237,9 +389,7 @@ class Hand:
         self._wake = events.listener_builder().create()
         self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
         self._sequence = 0
-        self._command_ports: Optional[tuple[Any, Any]] = None
-        self._pending: deque[tuple[int, Any]] = deque()
-        self._answered: deque[wire.SetpointReply] = deque(maxlen=64)
+        self._command_ports: Optional[_Commands] = None
         # What the statuses say of the daemon's life (`check_daemon`): when one last came with new
         # cycles, its cycles and epoch, the latest not yet returned by `status`.
         self._heard_at = self._looked_at = time.monotonic()
@@ -291,7 +441,7 @@ class Hand:
             if time.monotonic() >= deadline:
                 break
             self._sleep_until_woken(deadline)
-        if self._live_daemon():
+        if _live_daemon(self._config):
             raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
         raise NoDaemon(f"no fingerd is running on instance {self.instance!r}")
 
@@ -308,18 +458,10 @@ class Hand:
         if silent_s < SILENCE_BEFORE_LOOKING_S or now - self._looked_at < LOOK_INTERVAL_S:
             return
         self._looked_at = now
-        if not self._live_daemon():
+        if not _live_daemon(self._config):
             raise DaemonGone(f"fingerd on {self.instance!r} has gone (its process ended) while this client used it")
         if silent_s >= SILENCE_BEFORE_GIVING_UP_S:
             raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
-
-    def _live_daemon(self) -> bool:
-        for state in iox2.Node.list(iox2.ServiceType.Ipc, self._config):
-            if isinstance(state, iox2.NodeState.Alive):
-                details = state._0.details
-                if details is not None and details.name.as_str() == "fingerd" and details.process_id != os.getpid():
-                    return True
-        return False
 
     def status(self, timeout_s: float = 1.0) -> HandStatus:
         """The latest status not returned before, waiting up to `timeout_s` for one."""
@@ -393,96 +535,42 @@ class Hand:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def _ports(self) -> tuple[Any, Any]:
+    def _ports(self) -> _Commands:
         if self._command_ports is None:
-            try:
-                command = (
-                    _service(self._node, "command").request_response(wire.Setpoint, wire.SetpointReply).open()
-                )
-                ready = _service(self._node, "command_ready").event().open()
-            except (iox2.RequestResponseOpenError, iox2.EventOpenError) as e:
-                raise NoDaemon(f"no fingerd is running on instance {self.instance!r} ({e})") from e
-            self._command_ports = (command.client_builder().create(), ready.notifier_builder().create())
+            self._command_ports = _Commands(self._node, self.instance)
         return self._command_ports
 
     def send(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> int:
         """Sends a command without waiting for its verdict; returns its sequence number."""
-        if not (
-            0 < len(finger) <= wire.NAME_LEN
-            and finger[0].isascii()
-            and finger[0].isalnum()
-            and all(c.isascii() and (c.isalnum() or c in "_-") for c in finger)
-        ):
-            raise ValueError(
-                f"{finger!r} is not a finger name (1 to 16 ASCII letters, digits, '_' or '-', the first a letter or a digit)"
-            )
-        client, ready = self._ports()
-        self._collect()
+        name = _finger_name(finger)
+        ports = self._ports()
+        ports.collect()
         self._sequence += 1
-        setpoint = wire.Setpoint(
-            version=wire.PROTOCOL_VERSION,
-            kind=int(kind),
-            priority=priority,
-            lease_ms=lease_ms,
-            finger=wire.FingerName.of(finger),
-            client_id=self.client_id,
-            sequence=self._sequence,
-            timestamp_ns=_monotonic_ns(),
-            angle_deg=value if kind == Kind.ANGLE else 0.0,
-            pressure_kpa=value if kind == Kind.PRESSURE else 0.0,
-            epoch=self.epoch,
-        )
-        if len(self._pending) == 8:
-            # The oldest verdict is forgotten; the daemon still judges that command.
-            self._pending.popleft()[1].delete()
-        self._pending.append((self._sequence, client.send_copy(setpoint)))
-        ready.notify()
+        ports.send(name, kind, value, priority, lease_ms, (self.client_id, self._sequence), self.epoch)
         return self._sequence
-
-    def _collect(self) -> None:
-        still: deque[tuple[int, Any]] = deque()
-        for sequence, pending in self._pending:
-            response = pending.receive()
-            if response is None:
-                still.append((sequence, pending))
-                continue
-            self._answered.append(_copy(response.payload(), wire.SetpointReply))
-            response.delete()
-            pending.delete()
-        self._pending = still
-
-    def _outcome(self, reply: wire.SetpointReply) -> None:
-        if reply.accepted == 1:
-            return
-        if reply.reason_code == Reason.DAEMON_RESTARTED:
-            raise DaemonRestarted(f"fingerd on {self.instance!r} restarted since this client connected")
-        raise Refused(reply.reason_code, reply.reason_text())
 
     def verdict(self, sequence: int, timeout_s: float = 1.0) -> None:
         """Waits for the verdict on command `sequence` (on the daemon's `replied` event); raises
         `Refused` or `DaemonRestarted` if it is not an acceptance."""
-        self._ports()
+        ports = self._ports()
         deadline = time.monotonic() + timeout_s
-        while True:
-            self._collect()
-            for reply in list(self._answered):
-                if reply.sequence == sequence:
-                    self._answered.remove(reply)
-                    return self._outcome(reply)
+        while (reply := ports.take(sequence)) is None:
             if time.monotonic() >= deadline:
                 raise Timeout(f"no verdict from fingerd on command {sequence}")
             self._sleep_until_woken(deadline)
+        _outcome(reply, self.instance)
 
     def refusals(self) -> None:
-        """Raises the first refusal among the verdicts that have arrived, if any."""
-        self._collect()
-        replies = list(self._answered)
-        self._answered.clear()
+        """Raises the first refusal among the verdicts that have arrived, if any (a restart first)."""
+        ports = self._ports()
+        ports.collect()
+        replies = list(ports.answered)
+        ports.answered.clear()
         for reply in replies:
             if reply.reason_code == Reason.DAEMON_RESTARTED:
-                self._outcome(reply)
+                _outcome(reply, self.instance)
         for reply in replies:
-            self._outcome(reply)
+            _outcome(reply, self.instance)
 
     def command(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> None:
         """Sends a command and waits for its verdict."""
