@@ -40,6 +40,9 @@ pub enum ClientError {
         "too many {what} on instance {instance:?}: fingerd allows {limit} at once (docs/ipc.md); end one and try again"
     )]
     Limit { what: &'static str, limit: usize, instance: String },
+    /// /dev/shm has too little room for a client's segments.
+    #[error("{0}")]
+    NoSharedMemory(#[from] softfinger_shared::shared_memory::Lacking),
     /// The instance's files refuse this user.
     #[error("permission denied on the {what} of instance {instance:?} (its files are not open to this user)")]
     Permission { what: &'static str, instance: String },

@@ -235,6 +235,9 @@ fn setpoint(
 /// A client's iceoryx2 node on `instance`.
 fn client_node(instance: &str) -> Result<Node<ipc::Service>, ClientError> {
     let config = softfinger_shared::iceoryx_config(instance).map_err(|e| ClientError::Input(e.to_string()))?;
+    if let Some(lacking) = softfinger_shared::shared_memory::lacking(softfinger_shared::shared_memory::CLIENT_NEEDS) {
+        return Err(lacking.into());
+    }
     NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .config(&config)

@@ -528,6 +528,36 @@ pub mod limits {
     pub const MAX_PENDING_COMMANDS: usize = 16;
 }
 
+/// The room iceoryx2 needs in `/dev/shm`: its segments are files there, and a page written
+/// where tmpfs has no room left kills the process with SIGBUS. So a process looks first, and
+/// refuses to start with the free space named (the look is not a reservation: it names the
+/// common case, a full /dev/shm, instead of a SIGBUS).
+pub mod shared_memory {
+    /// Where iceoryx2 puts its segments.
+    pub const PATH: &str = "/dev/shm";
+    /// What a client needs there, bytes (a recorder added 45 KB, measured 2026-12-24).
+    pub const CLIENT_NEEDS: u64 = 1 << 20;
+    /// What the daemon's services need there, bytes (18.8 MB for the telemetry of 16
+    /// subscribers, the status, the commands and the configuration, measured 2026-12-24).
+    pub const DAEMON_NEEDS: u64 = 32 << 20;
+
+    /// The room too small for what a process needs there, if it is (`None` where statvfs fails:
+    /// then iceoryx2 says what is wrong).
+    pub fn lacking(needs: u64) -> Option<Lacking> {
+        let stat = nix::sys::statvfs::statvfs(PATH).ok()?;
+        let free = stat.blocks_available() as u64 * stat.fragment_size() as u64;
+        (free < needs).then_some(Lacking { free, needs })
+    }
+
+    /// Too little room in /dev/shm.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+    #[error("only {free} bytes are free in /dev/shm, where this needs {needs}: free some (`df -h /dev/shm`)")]
+    pub struct Lacking {
+        pub free: u64,
+        pub needs: u64,
+    }
+}
+
 /// How many processes of an instance hold a live iceoryx2 node named `service::DAEMON_NODE`,
 /// besides the calling process.
 pub fn live_daemons(config: &iceoryx2::config::Config) -> usize {
@@ -588,6 +618,14 @@ pub struct InstanceNameError(pub String);
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn too_little_room_in_dev_shm_is_named_with_what_is_free() {
+        assert_eq!(shared_memory::lacking(0), None, "nothing needed, nothing lacking");
+        let lacking = shared_memory::lacking(u64::MAX).expect("no /dev/shm has 16 EiB free");
+        assert!(lacking.free < u64::MAX);
+        assert!(lacking.to_string().starts_with(&format!("only {} bytes are free in /dev/shm", lacking.free)));
+    }
 
     #[test]
     fn fault_bits_are_named() {

@@ -70,6 +70,9 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
     if softfinger_shared::live_daemons(&config) > 0 {
         return Err(CommsError::AlreadyRunning { instance: instance.to_owned() });
     }
+    if let Some(lacking) = softfinger_shared::shared_memory::lacking(softfinger_shared::shared_memory::DAEMON_NEEDS) {
+        return Err(CommsError::NoSharedMemory { instance: instance.to_owned(), lacking });
+    }
     let node_name = NodeName::new(service::DAEMON_NODE).map_err(fail("node name", instance))?;
     let node = NodeBuilder::new()
         .name(&node_name)
@@ -199,6 +202,8 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
 pub enum CommsError {
     #[error("instance {instance:?} already has a running fingerd")]
     AlreadyRunning { instance: String },
+    #[error("the services of instance {instance:?} cannot be made: {lacking}")]
+    NoSharedMemory { instance: String, lacking: softfinger_shared::shared_memory::Lacking },
     #[error(transparent)]
     Instance(#[from] softfinger_shared::InstanceNameError),
     #[error("iceoryx2 {what} of instance {instance:?}: {source}")]

@@ -113,6 +113,10 @@ class DaemonRestarted(SoftfingerError):
     """The daemon this client connected to is gone and another runs: connect again."""
 
 
+class NoSharedMemory(SoftfingerError):
+    """/dev/shm has too little room for a client's segments (a page written there would be SIGBUS)."""
+
+
 class DaemonGone(SoftfingerError):
     """The daemon this client was using has gone (its process ended) and none took its place."""
 
@@ -206,7 +210,20 @@ LOOK_INTERVAL_S = 0.05
 SILENCE_BEFORE_GIVING_UP_S = 2.0
 
 
+# What a client needs free in /dev/shm, bytes (`softfinger_shared::shared_memory::CLIENT_NEEDS`).
+SHARED_MEMORY_NEEDS = 1 << 20
+
+
 def _node(config: "iox2.config.Config") -> "iox2.Node":
+    try:
+        stat = os.statvfs("/dev/shm")
+    except OSError:
+        stat = None
+    if stat is not None and stat.f_bavail * stat.f_frsize < SHARED_MEMORY_NEEDS:
+        free = stat.f_bavail * stat.f_frsize
+        raise NoSharedMemory(
+            f"only {free} bytes are free in /dev/shm, where this needs {SHARED_MEMORY_NEEDS}: free some (`df -h /dev/shm`)"
+        )
     return (
         iox2.NodeBuilder.new()
         .config(config)
