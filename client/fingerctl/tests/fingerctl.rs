@@ -120,22 +120,47 @@ fn fingerctl_speaks_to_a_running_daemon() {
     daemon.join().unwrap().expect("the daemon stops cleanly on SIGTERM");
 }
 
-fn start_daemon(instance: &str) -> std::process::Child {
-    let child = softfinger_testkit::example("sim_daemon")
-        .arg(instance)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+/// A daemon of the tests' own (the example `sim_daemon`), killed when dropped: a test that fails
+/// leaves no SCHED_FIFO daemon behind to starve the tests after it.
+struct SimDaemon(Child);
+
+impl std::ops::Deref for SimDaemon {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for SimDaemon {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for SimDaemon {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+fn start_daemon(instance: &str) -> SimDaemon {
+    let daemon = SimDaemon(
+        softfinger_testkit::example("sim_daemon")
+            .arg(instance)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     for _ in 0..400 {
         if fingerctl(instance, &["status"]).status.success() {
-            return child;
+            return daemon;
         }
         std::thread::sleep(Duration::from_millis(25));
     }
-    let mut child = child;
-    let _ = child.kill();
-    let _ = child.wait();
     panic!("no daemon on {instance}");
 }
 
