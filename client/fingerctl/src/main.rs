@@ -298,8 +298,10 @@ fn check_arguments(command: &Command) -> Result<(), ClientError> {
 
 fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
     check_arguments(&command)?;
-    // One-shot commands take no status or telemetry slot: they work however many watch the hand.
+    // One-shot commands take no status or telemetry slot (a `Commander`): they work however many
+    // watch the hand. The others watch it, over a `Hand`.
     let commander = || Commander::connect(instance);
+    let hand = || Hand::connect(instance);
     match command {
         Command::Set { finger, angle_deg, priority } => {
             commander()?.command(&finger, setpoint_kind::ANGLE, angle_deg, priority)
@@ -310,16 +312,8 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
         Command::HoldPressure { finger, pressure_kpa, priority } => {
             commander()?.command(&finger, setpoint_kind::PRESSURE, pressure_kpa, priority)
         }
-        watching => watch(instance, watching),
-    }
-}
-
-/// The commands that watch the hand (its status, its telemetry), over a `Hand`.
-fn watch(instance: &str, command: Command) -> Result<(), ClientError> {
-    let mut hand = Hand::connect(instance)?;
-    match command {
         Command::Status { json } => {
-            let status = hand.status(Duration::from_secs(1))?;
+            let status = hand()?.status(Duration::from_secs(1))?;
             if json {
                 println!("{}", status_json(&status));
             } else {
@@ -327,34 +321,28 @@ fn watch(instance: &str, command: Command) -> Result<(), ClientError> {
             }
             Ok(())
         }
-        Command::Set { .. } | Command::Vent { .. } | Command::ClearFault { .. } | Command::HoldPressure { .. } => {
-            unreachable!("one-shot commands go through a Commander (execute)")
-        }
         Command::CalibrateAngle { finger, pressures_kpa, angles_deg, settle_s, priority } => {
-            calibrate_angle::run(&hand, instance, &finger, &pressures_kpa, angles_deg.as_deref(), settle_s, priority)
+            calibrate_angle::run(&hand()?, instance, &finger, &pressures_kpa, angles_deg.as_deref(), settle_s, priority)
         }
         Command::Step { finger, angles_deg, dwell_s, lease } => {
             let total = dwell_s * angles_deg.len() as f64;
-            stream(&mut hand, &finger, &lease, total, |t| {
+            stream(&mut hand()?, &finger, &lease, total, |t| {
                 angles_deg[((t / dwell_s) as usize).min(angles_deg.len() - 1)]
             })
         }
         Command::Sine { finger, bias_deg, amp_deg, freq_hz, duration_s, lease } => {
-            stream(&mut hand, &finger, &lease, duration_s, |t| {
+            stream(&mut hand()?, &finger, &lease, duration_s, |t| {
                 bias_deg + amp_deg * (2.0 * std::f64::consts::PI * freq_hz * t).sin()
             })
         }
-        Command::Record { duration_s, out } => {
-            if out.extension().is_some_and(|e| e == "mcap") {
-                mcap_record::record(&hand, duration_s, &out)
-            } else {
-                csv_record::record(&hand, duration_s, &out)
-            }
+        Command::Record { duration_s, out } if out.extension().is_some_and(|e| e == "mcap") => {
+            mcap_record::record(&hand()?, duration_s, &out)
         }
+        Command::Record { duration_s, out } => csv_record::record(&hand()?, duration_s, &out),
         Command::Foxglove { host, port, rate_hz, allow_commands } => {
-            foxglove_bridge::run(hand, &host, port, rate_hz, allow_commands)
+            foxglove_bridge::run(hand()?, &host, port, rate_hz, allow_commands)
         }
-        Command::Monitor { rate_hz } => monitor::run(hand, rate_hz),
+        Command::Monitor { rate_hz } => monitor::run(hand()?, rate_hz),
     }
 }
 
