@@ -34,7 +34,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
                 break 'recording Ending::Done;
             }
             if !samples.saw(sample.cycle, sample.t_ns) {
-                break 'recording Ending::Daemon(ClientError::DaemonRestarted { instance: hand.instance().to_owned() });
+                break 'recording Ending::restarted(hand);
             }
             let t0 = *t0.get_or_insert(sample.t_ns);
             let t_s = sample.t_ns.saturating_sub(t0) as f64 * 1e-9;

@@ -110,7 +110,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
                 break 'recording Ending::Done;
             }
             if !samples.saw(sample.cycle, sample.t_ns) {
-                break 'recording Ending::Daemon(ClientError::DaemonRestarted { instance: hand.instance().to_owned() });
+                break 'recording Ending::restarted(hand);
             }
             let t0 = *t0.get_or_insert(sample.t_ns);
             for (i, f) in sample.finger.iter().take(usize::from(sample.finger_count).min(names.len())).enumerate() {

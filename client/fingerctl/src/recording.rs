@@ -28,6 +28,11 @@ impl Ending {
         }
     }
 
+    /// The end of a recording at a sample of another run of `hand`'s daemon.
+    pub fn restarted(hand: &Hand) -> Self {
+        Self::Daemon(ClientError::DaemonRestarted { instance: hand.instance().to_owned() })
+    }
+
     /// Its name in an MCAP recording's summary (`ended`).
     pub fn name(&self) -> &'static str {
         match self {

@@ -331,7 +331,8 @@ impl Arbiter {
     }
 
     /// How many client ports' sequence numbers are kept.
-    pub fn ports_remembered(&self) -> usize {
+    #[cfg(test)]
+    fn ports_remembered(&self) -> usize {
         self.last_sequence.len()
     }
 
