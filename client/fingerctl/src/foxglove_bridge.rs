@@ -66,9 +66,10 @@ impl Holds {
             ));
         }
         let held = kind != setpoint_kind::VENT && c.lease_ms == 0;
-        self.0.retain(|h| h.finger != finger);
+        // A refused command leaves the finger as it was, held or not.
         hand.command(finger, kind, value, c.priority, if held { HOLD_LEASE_MS } else { c.lease_ms })
             .map_err(|e| e.to_string())?;
+        self.0.retain(|h| h.finger != finger);
         if held {
             self.0.push(Hold { finger: finger.to_owned(), kind, value, priority: c.priority, renewed: Instant::now() });
         }

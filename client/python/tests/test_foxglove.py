@@ -132,7 +132,13 @@ def test_foxglove_sees_every_finger_at_its_rate_and_commands_only_when_allowed(
     ))
     replies = outranking["received"]["/softfinger/command_reply"]
     assert replies and not replies[0]["accepted"] and "above 100" in replies[0]["reason"], replies
-    assert hand.status().fingers[i].owner_priority == 2, "the held setpoint stands"
+    refused = asyncio.run(session(
+        bridges[1].url, ["/softfinger/command_reply"], {"finger": "index", "angle_deg": 500.0, "priority": 2}, 1.0
+    ))
+    replies = refused["received"]["/softfinger/command_reply"]
+    assert replies and not replies[0]["accepted"], replies
+    time.sleep(0.5)
+    assert hand.status().fingers[i].owner_priority == 2, "the held setpoint stands, two leases after a refusal"
     bridges[1].stop()
     stopped = time.monotonic()
     assert eventually(lambda: hand.status().fingers[i].owner_client_id == 0, 3.0), "the hold ends with the bridge"
