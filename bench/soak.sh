@@ -95,7 +95,7 @@ sample() {
     "$(awk '/^VmRSS/ { print $2 }' /proc/$daemon/status)" \
     "$(ls /proc/$daemon/fd | wc -l)" \
     "$(awk '/^Threads/ { print $2 }' /proc/$daemon/status)" \
-    "$(find /dev/shm /tmp/iceoryx2 -name "sf_${instance}_*" 2>/dev/null | wc -l)" \
+    "$(find /dev/shm "/tmp/softfinger-$(id -u)" -name "sf_${instance}_*" 2>/dev/null | wc -l)" \
     "$(echo "$status" | python3 -c 'import json, sys; s = json.load(sys.stdin)
 print(s["overruns"], s["telemetry_dropped"], sum(f["setpoints_refused"] for f in s["fingers"]), s["epoch"], sep=",")')" \
     "$(awk '/^RssAnon|^RssFile|^RssShmem/ { printf "%s%s", sep, $2; sep = "," }' /proc/$daemon/status)" \

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs fingerd as a service on a Raspberry Pi (run as root from the repository, after
-# `cargo build --release`): the user softfinger in the groups gpio, spi and i2c, the udev rules that
+# `cargo build --release`): the user softfinger in the groups gpio, spi, i2c and softfinger-watch
+# (docs/access.md), the udev rules that
 # give those groups the devices, the configuration (config/rpi-hand.toml unless one is there
 # already), the binaries and the systemd unit. It enables the service but does not start it: check
 # the wiring first (README, "Running on a Raspberry Pi").
@@ -10,9 +11,9 @@ cd "$(dirname "$0")/.."
 for bin in target/release/fingerd target/release/fingerctl; do
   [ -x "$bin" ] || { echo "install.sh: no $bin: run cargo build --release first" >&2; exit 1; }
 done
-for group in gpio spi i2c softfinger; do getent group "$group" >/dev/null || groupadd --system "$group"; done
+for group in gpio spi i2c softfinger softfinger-watch; do getent group "$group" >/dev/null || groupadd --system "$group"; done
 id softfinger >/dev/null 2>&1 || useradd --system --gid softfinger --no-create-home --shell /usr/sbin/nologin softfinger
-usermod -a -G gpio,spi,i2c softfinger
+usermod -a -G gpio,spi,i2c,softfinger-watch softfinger
 install -m 0644 deploy/99-softfinger.rules /etc/udev/rules.d/99-softfinger.rules
 udevadm control --reload && udevadm trigger --subsystem-match=gpio --subsystem-match=spidev --subsystem-match=i2c-dev
 install -d -m 0755 /etc/softfinger

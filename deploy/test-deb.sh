@@ -116,7 +116,7 @@ installs() { # installs ARCH DEB: installs, checks and purges the package in $ro
   local arch=$1 deb=$2
   cp "$deb" "$root/tmp/softfinger.deb"
   check "$arch: installs" in_root dpkg -i /tmp/softfinger.deb
-  check "$arch: the user softfinger in gpio, spi and i2c" sh -c "chroot '$root' id -nG softfinger | tr ' ' '\n' | grep -cx 'gpio\|spi\|i2c' | grep -qx 3"
+  check "$arch: the user softfinger in gpio, spi, i2c and softfinger-watch" sh -c "chroot '$root' id -nG softfinger | tr ' ' '\n' | grep -cx 'gpio\|spi\|i2c\|softfinger-watch' | grep -qx 4"
   check "$arch: fingerd.service enabled" test -L "$root$enabled_link"
   check "$arch: the package never starts fingerd" sh -c "! dpkg-deb --ctrl-tarfile '$deb' | tar -xO ./postinst | grep -q 'deb-systemd-invoke.*start'"
   check "$arch: fingerd check-config $conffile" in_root fingerd check-config "$conffile"

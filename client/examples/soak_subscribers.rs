@@ -31,7 +31,7 @@ fn main() {
             longest_away = longest_away.max(read_at.elapsed());
             read_at = Instant::now();
             let (mut batch, mut first_gap) = (0u64, 0u64);
-            while let Some(sample) = reader.receive().map_err(softfinger_client::ipc("telemetry"))? {
+            while let Some(sample) = reader.receive()? {
                 let gap = last.map_or(0, |previous| sample.cycle.saturating_sub(previous + 1));
                 if batch == 0 {
                     first_gap = gap;

@@ -46,6 +46,17 @@ pub enum ClientError {
     /// The instance's files refuse this user.
     #[error("permission denied on the {what} of instance {instance:?} (its files are not open to this user)")]
     Permission { what: &'static str, instance: String },
+    /// The gate's sockets refuse this user: it is in neither group.
+    #[error(
+        "permission denied on {socket}: this user may not reach instance {instance:?}; join group {command} to command it, or {watch} to watch it (`sudo usermod -aG {command} $USER`, then log in again)",
+        socket = socket.display(),
+        command = softfinger_shared::gate::COMMAND_GROUP,
+        watch = softfinger_shared::gate::WATCH_GROUP
+    )]
+    NotAMember { instance: String, socket: std::path::PathBuf },
+    /// The daemon closed a gate connection for a reason of the protocol.
+    #[error("fingerd on {instance:?} closed the connection: {why}")]
+    Gate { instance: String, why: String },
     /// No answer in time.
     #[error("timed out waiting for {0}")]
     Timeout(String),

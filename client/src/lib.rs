@@ -3,13 +3,16 @@
 //! (`Hand`); or only command it, taking no status or telemetry slot (`Commander`).
 
 mod error;
+mod gate_link;
 pub mod json;
+mod watching;
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::time::{Duration, Instant};
 
 pub use error::{ClientError, ipc};
 use error::{opening, port};
+pub use gate_link::GateLink;
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -19,6 +22,7 @@ pub use softfinger_shared::{
     FingerName, PROTOCOL_VERSION, Setpoint, SetpointReply, Status, Telemetry, UNBOUND_EPOCH, event, refusal, service,
     setpoint_kind,
 };
+pub use watching::{Events, TelemetryStream};
 
 /// Opens one of the daemon's publish-subscribe services; a missing one means no daemon.
 fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
@@ -30,22 +34,34 @@ fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node.service_builder(&service_name).publish_subscribe::<T>().open().map_err(opening(instance, name))
 }
 
-/// A connection to one hand.
+/// A connection to one hand: over iceoryx2 for a process of the daemon's user, through the gate
+/// (`GateLink`) for one of another user.
 pub struct Hand {
-    node: Node<ipc::Service>,
-    status: Subscriber<ipc::Service, Status, ()>,
+    link: Link,
     /// What the statuses received so far say of the daemon's life.
     watch: DaemonWatch,
-    /// The daemon's events, as wake-ups: a new status, a verdict. Every wait of this connection
-    /// sleeps on it and looks again at what it waits for.
-    wake: iceoryx2::port::listener::Listener<ipc::Service>,
-    /// Made at the first command: a monitor that only reads takes no command slot.
-    commands: Option<CommandPorts>,
     client_id: u64,
     sequence: u64,
     /// The daemon's run this connection was made to (`Status::epoch`).
     epoch: u32,
     instance: String,
+}
+
+/// How a `Hand` reaches its daemon.
+enum Link {
+    Ipc(Box<IpcLink>),
+    Gate(Box<RefCell<GateLink>>),
+}
+
+/// A hand's iceoryx2 ports.
+struct IpcLink {
+    node: Node<ipc::Service>,
+    status: Subscriber<ipc::Service, Status, ()>,
+    /// The daemon's events, as wake-ups: a new status, a verdict. Every wait of this connection
+    /// sleeps on it and looks again at what it waits for.
+    wake: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// Made at the first command: a monitor that only reads takes no command slot.
+    commands: Option<CommandPorts>,
 }
 
 type PendingReply = iceoryx2::pending_response::PendingResponse<ipc::Service, Setpoint, (), SetpointReply, ()>;
@@ -251,27 +267,23 @@ fn new_client_id() -> u64 {
 }
 
 impl Hand {
-    /// Opens the services of the daemon serving `instance` and learns its epoch.
+    /// Opens the services of the daemon serving `instance` (or its gate) and learns its epoch.
     pub fn connect(instance: &str) -> Result<Self, ClientError> {
-        let node = client_node(instance)?;
-        let status = open::<Status>(&node, service::STATUS, instance)?.subscriber_builder().create().map_err(port(
-            "status subscribers",
-            MAX_SUBSCRIBERS,
-            instance,
-        ))?;
-        let wake = events_listener(&node, instance)?;
-        let client_id = new_client_id();
-        let mut hand = Self {
-            node,
-            status,
-            watch: DaemonWatch::new(),
-            wake,
-            commands: None,
-            client_id,
-            sequence: 0,
-            epoch: 0,
-            instance: instance.to_owned(),
+        let link = match GateLink::for_instance(instance)? {
+            Some(link) => Link::Gate(Box::new(RefCell::new(link))),
+            None => {
+                let node = client_node(instance)?;
+                let status = open::<Status>(&node, service::STATUS, instance)?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(port("status subscribers", MAX_SUBSCRIBERS, instance))?;
+                let wake = events_listener(&node, instance)?;
+                Link::Ipc(Box::new(IpcLink { node, status, wake, commands: None }))
+            }
         };
+        let client_id = new_client_id();
+        let mut hand =
+            Self { link, watch: DaemonWatch::new(), client_id, sequence: 0, epoch: 0, instance: instance.to_owned() };
         hand.epoch = hand.wait_alive(Duration::from_millis(800))?;
         tracing::debug!(instance, client_id = format_args!("{:#x}", hand.client_id), epoch = hand.epoch, "connected");
         Ok(hand)
@@ -279,12 +291,25 @@ impl Hand {
 
     /// Waits for a status newer than the one the service kept (the services of a daemon that was
     /// killed can outlive it, and only a live daemon publishes a new status, ten times a second);
-    /// returns its epoch.
+    /// returns its epoch. Through the gate, the first status is a live daemon's.
     fn wait_alive(&self, timeout: Duration) -> Result<u32, ClientError> {
+        let own = match &self.link {
+            Link::Ipc(own) => own,
+            Link::Gate(link) => {
+                return match link.borrow_mut().status(timeout) {
+                    Ok(status) => {
+                        self.watch.saw(&status);
+                        Ok(status.epoch)
+                    }
+                    Err(ClientError::Timeout(_)) => Err(ClientError::NotResponding { instance: self.instance.clone() }),
+                    Err(e) => Err(e),
+                };
+            }
+        };
         let deadline = Instant::now() + timeout;
         let mut first_cycles = None;
         loop {
-            while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
+            while let Some(sample) = own.status.receive().map_err(ipc("status"))? {
                 self.watch.saw(&sample);
                 match first_cycles {
                     None => first_cycles = Some(sample.cycles),
@@ -298,7 +323,7 @@ impl Hand {
             }
             self.sleep_until_woken(deadline)?;
         }
-        if softfinger_shared::live_daemons(self.node.config()) > 0 {
+        if softfinger_shared::live_daemons(own.node.config()) > 0 {
             return Err(ClientError::NotResponding { instance: self.instance.clone() });
         }
         Err(ClientError::NoDaemon {
@@ -322,24 +347,45 @@ impl Hand {
     }
 
     /// Opens a telemetry stream.
-    pub fn telemetry(&self) -> Result<Subscriber<ipc::Service, Telemetry, ()>, ClientError> {
-        open::<Telemetry>(&self.node, service::TELEMETRY, &self.instance)?
-            .subscriber_builder()
-            .buffer_size(1024)
-            .create()
-            .map_err(port("telemetry subscribers", MAX_SUBSCRIBERS, &self.instance))
+    pub fn telemetry(&self) -> Result<TelemetryStream, ClientError> {
+        match &self.link {
+            Link::Ipc(own) => Ok(TelemetryStream::over_ipc(
+                open::<Telemetry>(&own.node, service::TELEMETRY, &self.instance)?
+                    .subscriber_builder()
+                    .buffer_size(1024)
+                    .create()
+                    .map_err(port("telemetry subscribers", MAX_SUBSCRIBERS, &self.instance))?,
+            )),
+            Link::Gate(link) => {
+                let mut own = link.borrow().again()?;
+                own.watch_telemetry()?;
+                Ok(TelemetryStream::through_gate(own))
+            }
+        }
     }
 
     /// Opens the daemon's event service: wait for faults, status changes, restarts and shutdown
     /// instead of polling.
     pub fn events(&self) -> Result<Events, ClientError> {
-        Ok(Events { listener: events_listener(&self.node, &self.instance)? })
+        match &self.link {
+            Link::Ipc(own) => Ok(Events::over_ipc(events_listener(&own.node, &self.instance)?)),
+            Link::Gate(link) => Ok(Events::through_gate(link.borrow().again()?)),
+        }
     }
 
     /// Reads the statuses that have arrived into the watch.
     fn read_statuses(&self) -> Result<(), ClientError> {
-        while let Some(sample) = self.status.receive().map_err(ipc("status"))? {
-            self.watch.saw(&sample);
+        match &self.link {
+            Link::Ipc(own) => {
+                while let Some(sample) = own.status.receive().map_err(ipc("status"))? {
+                    self.watch.saw(&sample);
+                }
+            }
+            Link::Gate(link) => {
+                for status in link.borrow_mut().statuses()? {
+                    self.watch.saw(&status);
+                }
+            }
         }
         Ok(())
     }
@@ -362,7 +408,8 @@ impl Hand {
     /// Whether the daemon this connection was made to still serves: `DaemonRestarted` once a status
     /// of another run came, `DaemonGone` once it has published nothing for
     /// `SILENCE_BEFORE_LOOKING` and its process has ended, `NotResponding` once its process lives
-    /// but has published nothing for `SILENCE_BEFORE_GIVING_UP`. Costs a look at the statuses
+    /// but has published nothing for `SILENCE_BEFORE_GIVING_UP`. Through the gate, a closed
+    /// connection tells a daemon gone or restarted at once. Costs a look at the statuses
     /// received; streaming and recording clients call it as often as they like.
     pub fn check_daemon(&self) -> Result<(), ClientError> {
         self.read_statuses()?;
@@ -374,7 +421,9 @@ impl Hand {
             return Ok(());
         }
         self.watch.looked.set(Instant::now());
-        if softfinger_shared::live_daemons(self.node.config()) == 0 {
+        if let Link::Ipc(own) = &self.link
+            && softfinger_shared::live_daemons(own.node.config()) == 0
+        {
             return Err(ClientError::DaemonGone { instance: self.instance.clone() });
         }
         if silent >= SILENCE_BEFORE_GIVING_UP {
@@ -385,7 +434,11 @@ impl Hand {
 
     /// The configuration the daemon runs with, every default written out, as TOML.
     pub fn config_toml(&self, timeout: Duration) -> Result<String, ClientError> {
-        let client = self
+        let own = match &self.link {
+            Link::Ipc(own) => own,
+            Link::Gate(link) => return link.borrow_mut().config_toml(timeout),
+        };
+        let client = own
             .node
             .service_builder(&ServiceName::new(service::CONFIG).map_err(ipc("service name"))?)
             .request_response::<softfinger_shared::ConfigRequest, softfinger_shared::ConfigText>()
@@ -409,13 +462,6 @@ impl Hand {
         }
     }
 
-    fn command_ports(&mut self) -> Result<&mut CommandPorts, ClientError> {
-        if self.commands.is_none() {
-            self.commands = Some(CommandPorts::open(&self.node, &self.instance)?);
-        }
-        Ok(self.commands.as_mut().expect("opened above"))
-    }
-
     /// Sends a command without waiting for the verdict; returns its sequence number. `value` is
     /// the angle (deg) of an `ANGLE` setpoint, the pressure (kPa) of a `PRESSURE` one, and unused
     /// otherwise.
@@ -428,14 +474,20 @@ impl Hand {
         lease_ms: u32,
     ) -> Result<u64, ClientError> {
         let finger = FingerName::new(finger).map_err(|e| ClientError::Input(e.to_string()))?;
-        // The ports first (the first command opens them, which may take a while): the stamp is taken
-        // just before the send, as the daemon judges its age.
-        let ports = self.command_ports()?;
-        ports.collect()?;
+        let (client_id, epoch) = (self.client_id, self.epoch);
+        let stamp = |sequence| setpoint(finger, kind, value, priority, lease_ms, (client_id, sequence), epoch);
         self.sequence += 1;
         let sequence = self.sequence;
-        let setpoint = setpoint(finger, kind, value, priority, lease_ms, (self.client_id, sequence), self.epoch);
-        self.commands.as_mut().expect("opened above").send(setpoint)?;
+        match &mut self.link {
+            Link::Ipc(own) => {
+                // The ports first (the first command opens them, which may take a while): the
+                // stamp is taken just before the send, as the daemon judges its age.
+                let ports = own.command_ports(&self.instance)?;
+                ports.collect()?;
+                ports.send(stamp(sequence))?;
+            }
+            Link::Gate(link) => link.get_mut().send(&stamp(sequence))?,
+        }
         Ok(sequence)
     }
 
@@ -443,11 +495,20 @@ impl Hand {
     /// that it answered.
     pub fn verdict(&mut self, sequence: u64, timeout: Duration) -> Result<(), ClientError> {
         let deadline = Instant::now() + timeout;
-        self.command_ports()?;
         loop {
-            let ports = self.commands.as_mut().expect("opened above");
-            ports.collect()?;
-            if let Some(reply) = ports.take(sequence) {
+            let reply = match &mut self.link {
+                Link::Ipc(own) => {
+                    let ports = own.command_ports(&self.instance)?;
+                    ports.collect()?;
+                    ports.take(sequence)
+                }
+                Link::Gate(link) => match link.get_mut().verdict(sequence, timeout) {
+                    Ok(reply) => Some(reply),
+                    Err(ClientError::Timeout(_)) => None,
+                    Err(e) => return Err(e),
+                },
+            };
+            if let Some(reply) = reply {
                 return outcome(&reply, &self.instance);
             }
             if Instant::now() >= deadline {
@@ -462,10 +523,16 @@ impl Hand {
     /// if no event came.
     fn sleep_until_woken(&self, deadline: Instant) -> Result<(), ClientError> {
         let left = deadline.saturating_duration_since(Instant::now()).min(MISSED_WAKE_UP_BOUND);
-        if !left.is_zero() {
-            interruptible(self.wake.timed_wait(|_| {}, left)).map_err(ipc("waiting for the daemon"))?;
+        if left.is_zero() {
+            return Ok(());
         }
-        Ok(())
+        match &self.link {
+            Link::Ipc(own) => {
+                interruptible(own.wake.timed_wait(|_| {}, left)).map_err(ipc("waiting for the daemon"))?;
+                Ok(())
+            }
+            Link::Gate(link) => link.borrow_mut().sleep(Instant::now() + left),
+        }
     }
 
     /// Sends a command (`value` as for `send`) and waits for its verdict.
@@ -486,18 +553,32 @@ impl Hand {
     /// Collects the verdicts that have arrived and returns the first refusal among them, if any
     /// (a restarted daemon first).
     pub fn refusals(&mut self) -> Result<Option<ClientError>, ClientError> {
-        let instance = self.instance.clone();
-        let Some(ports) = self.commands.as_mut() else { return Ok(None) };
-        ports.collect()?;
+        let replies: Vec<SetpointReply> = match &mut self.link {
+            Link::Ipc(own) => {
+                let Some(ports) = own.commands.as_mut() else { return Ok(None) };
+                ports.collect()?;
+                ports.answered.drain(..).collect()
+            }
+            Link::Gate(link) => link.get_mut().replies()?,
+        };
         let mut refused = None;
-        for reply in ports.answered.drain(..) {
-            if let Err(e) = outcome(&reply, &instance)
+        for reply in replies {
+            if let Err(e) = outcome(&reply, &self.instance)
                 && (refused.is_none() || matches!(e, ClientError::DaemonRestarted { .. }))
             {
                 refused = Some(e);
             }
         }
         Ok(refused)
+    }
+}
+
+impl IpcLink {
+    fn command_ports(&mut self, instance: &str) -> Result<&mut CommandPorts, ClientError> {
+        if self.commands.is_none() {
+            self.commands = Some(CommandPorts::open(&self.node, instance)?);
+        }
+        Ok(self.commands.as_mut().expect("opened above"))
     }
 }
 
@@ -510,27 +591,39 @@ const COMMANDER_POLL: Duration = Duration::from_millis(1);
 /// takes no status, telemetry or event slot, so that a hand watched by as many observers as the
 /// daemon allows can still be commanded, vented above all. Its commands are for whichever run of
 /// the daemon answers them (`UNBOUND_EPOCH`) and so carry no lease: a client that streams or holds
-/// a finger under a lease watches the status, and is a `Hand`.
+/// a finger under a lease watches the status, and is a `Hand`. A process of another user than the
+/// daemon's commands through the gate (`GateLink`).
 pub struct Commander {
-    node: Node<ipc::Service>,
-    ports: CommandPorts,
+    route: Route,
     client_id: u64,
     sequence: u64,
     instance: String,
 }
 
+/// How a `Commander` reaches its daemon.
+enum Route {
+    Ipc(Box<(Node<ipc::Service>, CommandPorts)>),
+    Gate(Box<GateLink>),
+}
+
 impl Commander {
-    /// Opens the command ports of the daemon serving `instance`.
+    /// Opens the command ports of the daemon serving `instance`, or its gate.
     pub fn connect(instance: &str) -> Result<Self, ClientError> {
-        let node = client_node(instance)?;
-        let ports = CommandPorts::open(&node, instance)?;
-        if softfinger_shared::live_daemons(node.config()) == 0 {
-            return Err(ClientError::NoDaemon {
-                instance: instance.to_owned(),
-                detail: "its services exist but no daemon holds them (a killed daemon's leftovers?)".into(),
-            });
-        }
-        Ok(Self { node, ports, client_id: new_client_id(), sequence: 0, instance: instance.to_owned() })
+        let route = match GateLink::for_instance(instance)? {
+            Some(link) => Route::Gate(Box::new(link)),
+            None => {
+                let node = client_node(instance)?;
+                let ports = CommandPorts::open(&node, instance)?;
+                if softfinger_shared::live_daemons(node.config()) == 0 {
+                    return Err(ClientError::NoDaemon {
+                        instance: instance.to_owned(),
+                        detail: "its services exist but no daemon holds them (a killed daemon's leftovers?)".into(),
+                    });
+                }
+                Route::Ipc(Box::new((node, ports)))
+            }
+        };
+        Ok(Self { route, client_id: new_client_id(), sequence: 0, instance: instance.to_owned() })
     }
 
     /// Sends a command (`value` as for `Hand::send`) and waits for its verdict.
@@ -547,24 +640,50 @@ impl Commander {
     fn command_named(&mut self, finger: FingerName, kind: u8, value: f64, priority: u8) -> Result<(), ClientError> {
         self.sequence += 1;
         let sequence = self.sequence;
-        self.ports.send(setpoint(finger, kind, value, priority, 0, (self.client_id, sequence), UNBOUND_EPOCH))?;
-        let deadline = Instant::now() + COMMANDER_VERDICT_TIMEOUT;
-        let verdict = loop {
-            self.ports.collect()?;
-            if let Some(reply) = self.ports.take(sequence) {
-                break outcome(&reply, &self.instance);
+        let command = setpoint(finger, kind, value, priority, 0, (self.client_id, sequence), UNBOUND_EPOCH);
+        let verdict = match &mut self.route {
+            Route::Ipc(ipc) => verdict_over_ipc(&ipc.0, &mut ipc.1, command, &self.instance),
+            Route::Gate(link) => {
+                link.send(&command)?;
+                link.verdict(sequence, COMMANDER_VERDICT_TIMEOUT).and_then(|reply| outcome(&reply, &self.instance))
             }
-            if Instant::now() >= deadline {
-                break Err(if softfinger_shared::live_daemons(self.node.config()) == 0 {
-                    ClientError::DaemonGone { instance: self.instance.clone() }
-                } else {
-                    ClientError::NotResponding { instance: self.instance.clone() }
-                });
-            }
-            std::thread::sleep(COMMANDER_POLL);
         };
         tracing::debug!(finger = finger.as_str(), kind, value, priority, sequence, ?verdict, "command");
         verdict
+    }
+}
+
+/// Sends `command` on the command ports and waits for its verdict.
+fn verdict_over_ipc(
+    node: &Node<ipc::Service>,
+    ports: &mut CommandPorts,
+    command: Setpoint,
+    instance: &str,
+) -> Result<(), ClientError> {
+    ports.send(command)?;
+    let deadline = Instant::now() + COMMANDER_VERDICT_TIMEOUT;
+    loop {
+        ports.collect()?;
+        if let Some(reply) = ports.take(command.sequence) {
+            return outcome(&reply, instance);
+        }
+        if Instant::now() >= deadline {
+            return Err(if softfinger_shared::live_daemons(node.config()) == 0 {
+                ClientError::DaemonGone { instance: instance.to_owned() }
+            } else {
+                ClientError::NotResponding { instance: instance.to_owned() }
+            });
+        }
+        std::thread::sleep(COMMANDER_POLL);
+    }
+}
+
+/// The status of the daemon serving `instance`, through the gate for a process of another user,
+/// else over a `Hand`.
+pub fn read_status(instance: &str, timeout: Duration) -> Result<Status, ClientError> {
+    match GateLink::for_instance(instance)? {
+        Some(mut link) => link.status(timeout),
+        None => Hand::connect(instance)?.status(timeout),
     }
 }
 
@@ -574,28 +693,6 @@ fn interruptible(wait: Result<u64, ListenerWaitError>) -> Result<u64, ListenerWa
     match wait {
         Err(ListenerWaitError::InterruptSignal) => Ok(0),
         other => other,
-    }
-}
-
-/// The daemon's events (`softfinger_shared::event`).
-pub struct Events {
-    listener: iceoryx2::port::listener::Listener<ipc::Service>,
-}
-
-impl Events {
-    /// Waits up to `timeout` for events; returns the ids that arrived (empty on timeout).
-    pub fn wait(&self, timeout: Duration) -> Result<Vec<usize>, ClientError> {
-        let mut ids = Vec::new();
-        interruptible(self.listener.timed_wait(|activation| ids.push(activation.id.as_value()), timeout))
-            .map_err(ipc("events"))?;
-        Ok(ids)
-    }
-
-    /// The events that have arrived, without waiting.
-    pub fn try_wait(&self) -> Result<Vec<usize>, ClientError> {
-        let mut ids = Vec::new();
-        self.listener.try_wait(|activation| ids.push(activation.id.as_value())).map_err(ipc("events"))?;
-        Ok(ids)
     }
 }
 

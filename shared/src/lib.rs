@@ -2,9 +2,11 @@
 //! memory. Every payload is `#[repr(C)]`, fixed-size, free of pointers, and carries
 //! `PROTOCOL_VERSION`; `docs/ipc.md` writes down their layout for clients in other languages.
 
+pub mod gate;
 #[cfg(feature = "logging")]
 pub mod logging;
 
+use bytemuck::{Pod, Zeroable};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the payloads below; a receiver drops a payload of another version, and the daemon
@@ -24,7 +26,7 @@ pub const CONFIG_TEXT_LEN: usize = 65536;
 pub const NAME_RULE: &str = "1 to 16 ASCII letters, digits, '_' or '-', the first a letter or a digit";
 
 /// A finger's name (`NAME_RULE`), NUL-padded to `NAME_LEN` bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct FingerName {
     pub bytes: [u8; NAME_LEN],
@@ -86,7 +88,7 @@ pub mod setpoint_kind {
 
 /// A client's command for one finger: the request of the service `command` (many clients, one
 /// server: the daemon), answered by one `SetpointReply`.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("softfinger::Command")]
 pub struct Setpoint {
@@ -152,6 +154,9 @@ pub mod refusal {
     /// A command of `UNBOUND_EPOCH` carried a lease: only a client that watches the status (and
     /// so knows its daemon's epoch) may hold a finger under a lease.
     pub const UNBOUND_LEASE: u8 = 11;
+    /// The command came through the gate's watch socket (`gate::Access::Watch`), which only
+    /// watches, from a process that is not root.
+    pub const WATCH_ONLY: u8 = 12;
 }
 
 /// The epoch of a command made for whichever run of the daemon answers it: a one-shot command of a
@@ -160,7 +165,7 @@ pub const UNBOUND_EPOCH: u32 = 0;
 
 /// The daemon's verdict on one command: the response of the service `command`, which reaches only
 /// the client that sent the request.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("softfinger::SetpointReply")]
 pub struct SetpointReply {
@@ -365,7 +370,7 @@ pub mod fault {
 }
 
 /// One finger in one telemetry sample.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct FingerTelemetry {
     pub setpoint_deg: f64,
@@ -396,7 +401,7 @@ pub struct FingerTelemetry {
 }
 
 /// Timing of the loop, per telemetry sample.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct LoopTiming {
     /// Time since the previous cycle began, ns.
@@ -410,7 +415,7 @@ pub struct LoopTiming {
 }
 
 /// One sample of the whole hand (service `telemetry`, one publisher).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("softfinger::Telemetry")]
 pub struct Telemetry {
@@ -427,7 +432,7 @@ pub struct Telemetry {
 }
 
 /// A finger's configuration and state, in the status.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 pub struct FingerStatus {
     pub name: FingerName,
@@ -449,7 +454,7 @@ pub struct FingerStatus {
 
 /// The hand's configuration, state and loop statistics (service `status`, one publisher, the
 /// latest kept for late subscribers).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Pod, Zeroable)]
 #[repr(C)]
 #[type_name("softfinger::Status")]
 pub struct Status {
@@ -593,7 +598,8 @@ pub fn remove_dead_nodes(config: &iceoryx2::config::Config) {
 
 /// The iceoryx2 configuration of an instance: every service of one daemon, and of the clients that
 /// speak to it, lives under a prefix of its own in /dev/shm, so that several daemons and test runs
-/// share a machine without seeing each other.
+/// share a machine without seeing each other; the rest of iceoryx2's files, in a folder of the
+/// user's own (`root_path`).
 pub fn iceoryx_config(instance: &str) -> Result<iceoryx2::config::Config, InstanceNameError> {
     let valid = !instance.is_empty()
         && instance.len() <= 32
@@ -607,7 +613,19 @@ pub fn iceoryx_config(instance: &str) -> Result<iceoryx2::config::Config, Instan
         format!("sf_{instance}_").as_bytes(),
     )
     .map_err(|_| refused())?;
+    let root = root_path(nix::unistd::geteuid().as_raw());
+    config.global.set_root_path(
+        &<iceoryx2::prelude::Path as iceoryx2::prelude::SemanticString<_>>::new(root.as_bytes())
+            .map_err(|_| refused())?,
+    );
     Ok(config)
+}
+
+/// The folder of iceoryx2's files (other than its shared memory) for processes of user `uid`:
+/// one of each user's own, so that no other user's iceoryx2 program can take it first (the
+/// default, `/tmp/iceoryx2/`, is made by whoever comes first, for that user alone).
+pub fn root_path(uid: u32) -> String {
+    format!("/tmp/softfinger-{uid}/")
 }
 
 /// An instance name that cannot name a daemon's services.

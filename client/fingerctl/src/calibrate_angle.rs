@@ -88,7 +88,7 @@ pub fn run(
 
 /// Feeds `calibration` the finger's readings until its pressure has settled; returns it, kPa.
 fn settle(
-    telemetry: &crate::TelemetrySubscriber,
+    telemetry: &softfinger_client::TelemetryStream,
     index: usize,
     calibration: &mut AngleCalibration,
     settle_s: f64,
@@ -101,7 +101,7 @@ fn settle(
         if let Some(failure) = held.failure() {
             return Err(failure);
         }
-        while let Some(sample) = crate::receive(telemetry)? {
+        while let Some(sample) = telemetry.receive()? {
             let Some(f) = sample.finger.get(index) else { continue };
             match calibration.sample(sample.t_ns, f.p_meas_kpa) {
                 Settling::Waiting => {}

@@ -29,7 +29,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
         if let Some(ending) = watch.ending(hand) {
             break ending;
         }
-        while let Some(sample) = crate::receive(&telemetry)? {
+        while let Some(sample) = telemetry.receive()? {
             if watch.past_deadline() {
                 break 'recording Ending::Done;
             }

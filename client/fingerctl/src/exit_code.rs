@@ -12,11 +12,11 @@ pub const TABLE: [(u8, &str, &str); 13] = [
     (4, "restarted", "fingerd restarted while the command used it; connect again"),
     (5, "gone", "fingerd's process ended while the command used it"),
     (6, "not-responding", "fingerd's process lives but publishes nothing (stopped or hung)"),
-    (7, "permission", "the instance's files refuse this user"),
+    (7, "permission", "the instance's files or the gate's sockets refuse this user (the groups to join are named)"),
     (8, "limit", "a limit is reached, named: too many clients of one kind, or no room left in /dev/shm"),
     (9, "timed-out", "an answer (a verdict, the status, the configuration, telemetry) did not come in time"),
     (10, "file", "a file could not be read or written"),
-    (11, "ipc", "another iceoryx2 failure, with the port or service it happened on"),
+    (11, "ipc", "another iceoryx2 failure, with the port or service it happened on, or the gate's protocol broken"),
     (12, "internal", "a thread of fingerctl's own could not start or died"),
 ];
 
@@ -29,11 +29,11 @@ pub fn of(error: &ClientError) -> u8 {
         ClientError::DaemonRestarted { .. } => 4,
         ClientError::DaemonGone { .. } => 5,
         ClientError::NotResponding { .. } => 6,
-        ClientError::Permission { .. } => 7,
+        ClientError::Permission { .. } | ClientError::NotAMember { .. } => 7,
         ClientError::Limit { .. } | ClientError::NoSharedMemory(_) => 8,
         ClientError::Timeout(_) => 9,
         ClientError::Io { .. } => 10,
-        ClientError::Ipc { .. } => 11,
+        ClientError::Ipc { .. } | ClientError::Gate { .. } => 11,
         ClientError::LeaseThread(_) | ClientError::LeaseThreadDied => 12,
     }
 }

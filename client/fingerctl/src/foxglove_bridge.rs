@@ -17,7 +17,6 @@ use foxglove::{ChannelBuilder, PartialMetadata, RawChannel, Schema, WebSocketSer
 use serde_json::json;
 use softfinger_client::{ClientError, Hand, event, setpoint_kind};
 
-use crate::receive;
 use softfinger_client::json::{
     EVENTS_TOPIC, FaultWatch, JsonCommand, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message,
     finger_schema, finger_topic, loop_message, loop_schema, status_schema, wall_offset_ns,
@@ -172,7 +171,7 @@ pub fn run(mut hand: Hand, host: &str, port: u16, rate_hz: f64, allow_commands: 
     let mut faults = FaultWatch::default();
     let mut holds = Holds::default();
     loop {
-        while let Some(sample) = receive(&telemetry)? {
+        while let Some(sample) = telemetry.receive()? {
             let t0 = *t0.get_or_insert(sample.t_ns);
             // Every sample is looked at for a fault that rose or fell, whatever the decimation.
             for change in faults.changes(&sample, &names) {

@@ -13,7 +13,7 @@ mod mcap_record;
 mod monitor;
 mod recording;
 use softfinger_client::json::{fingers, mode_name, status_json};
-use softfinger_client::{ClientError, Commander, Hand, Status, Stream, Telemetry, setpoint_kind};
+use softfinger_client::{ClientError, Commander, Hand, Status, Stream, TelemetryStream, setpoint_kind};
 
 #[derive(Parser)]
 #[command(name = "fingerctl", version, about = "Command-line client of fingerd", after_help = exit_code::help())]
@@ -313,7 +313,7 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
             commander()?.command(&finger, setpoint_kind::PRESSURE, pressure_kpa, priority)
         }
         Command::Status { json } => {
-            let status = hand()?.status(Duration::from_secs(1))?;
+            let status = softfinger_client::read_status(instance, Duration::from_secs(1))?;
             if json {
                 println!("{}", status_json(&status));
             } else {
@@ -346,23 +346,14 @@ fn execute(instance: &str, command: Command) -> Result<(), ClientError> {
     }
 }
 
-pub(crate) type TelemetrySubscriber =
-    iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
-
 pub(crate) fn finger_names(status: &Status) -> Vec<String> {
     fingers(status).map(|f| f.name.as_str().to_owned()).collect()
 }
 
 /// A telemetry stream and the names of the fingers its samples carry, in order.
-pub(crate) fn telemetry_and_names(hand: &Hand) -> Result<(TelemetrySubscriber, Vec<String>), ClientError> {
+pub(crate) fn telemetry_and_names(hand: &Hand) -> Result<(TelemetryStream, Vec<String>), ClientError> {
     let telemetry = hand.telemetry()?;
     Ok((telemetry, finger_names(&hand.status(Duration::from_secs(1))?)))
-}
-
-pub(crate) fn receive(
-    telemetry: &TelemetrySubscriber,
-) -> Result<Option<iceoryx2::sample::Sample<iceoryx2::prelude::ipc::Service, Telemetry, ()>>, ClientError> {
-    telemetry.receive().map_err(softfinger_client::ipc("telemetry"))
 }
 
 fn print_status(status: &Status) {

@@ -12,7 +12,6 @@ use std::time::Duration;
 use serde_json::json;
 use softfinger_client::{ClientError, Hand, Status, event};
 
-use crate::receive;
 use crate::recording::{Ending, SampleCount, Watch};
 use softfinger_client::json::{
     EVENTS_TOPIC, FaultWatch, LOOP_TOPIC, STATUS_TOPIC, event_name, event_schema, finger_message, finger_schema,
@@ -105,7 +104,7 @@ pub fn record(hand: &Hand, duration_s: f64, out: &Path) -> Result<(), ClientErro
         // At most a quarter of the subscriber's buffer per pass, so that status and events are
         // looked at even while telemetry keeps the recorder busy.
         for _ in 0..256 {
-            let Some(sample) = receive(&telemetry)? else { break };
+            let Some(sample) = telemetry.receive()? else { break };
             if watch.past_deadline() {
                 break 'recording Ending::Done;
             }

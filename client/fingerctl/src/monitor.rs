@@ -16,7 +16,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType, Paragraph};
 use softfinger_client::{ClientError, Hand, Telemetry, setpoint_kind};
 
-use crate::{TelemetrySubscriber, receive};
+use softfinger_client::TelemetryStream;
 use softfinger_client::json::mode_name;
 
 /// Seconds of history in each finger's chart.
@@ -191,7 +191,7 @@ fn draw_finger(frame: &mut Frame, area: Rect, f: &FingerView, selected: bool) {
 
 /// The dashboard's connection to the daemon and what it has seen.
 pub struct Monitor {
-    hand: Option<(Hand, TelemetrySubscriber)>,
+    hand: Option<(Hand, TelemetryStream)>,
     pub view: View,
     last_status: Instant,
     last_attempt: Instant,
@@ -235,8 +235,8 @@ impl Monitor {
             return;
         };
         let mut samples = Vec::new();
-        while let Ok(Some(sample)) = receive(telemetry) {
-            samples.push(*sample);
+        while let Ok(Some(sample)) = telemetry.receive() {
+            samples.push(sample);
         }
         let status = hand.status(Duration::ZERO).ok();
         for sample in &samples {

@@ -14,7 +14,7 @@ use serde_json::json;
 use softfinger_client::json::{
     FaultWatch, JsonCommand, event_name, finger_message, fingers, loop_message, status_json, wall_offset_ns,
 };
-use softfinger_client::{ClientError, Events, Hand, Telemetry, event, ipc, setpoint_kind};
+use softfinger_client::{ClientError, Events, Hand, event, setpoint_kind};
 use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -42,8 +42,6 @@ fn zenoh_error(what: &'static str) -> impl Fn(zenoh::Error) -> BridgeError {
 const POLL: Duration = Duration::from_millis(1);
 /// Remote setpoints kept waiting for the loop (more are dropped by Zenoh's channel).
 const SETPOINT_QUEUE: usize = 256;
-
-type TelemetrySubscriber = iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Telemetry, ()>;
 
 /// A JSON message with the bridge's count of messages on its key (a gap is a message lost) and
 /// the wall-clock time, ns since the Unix epoch.
@@ -83,7 +81,7 @@ fn stamped(format: MessageFormat, seq: u64, wall_ns: u64, message: impl Serializ
 /// The daemon as the bridge reads it, and the keys it publishes it on.
 struct HandOut {
     hand: Hand,
-    telemetry: TelemetrySubscriber,
+    telemetry: softfinger_client::TelemetryStream,
     events: Events,
     fingers: Vec<Outlet>,
     names: Vec<String>,
@@ -131,7 +129,7 @@ impl HandOut {
 
     /// Publishes what arrived since the last call; returns the epoch of a new status, if any.
     fn forward(&mut self) -> Result<Option<u32>, BridgeError> {
-        while let Some(sample) = self.telemetry.receive().map_err(ipc("telemetry"))? {
+        while let Some(sample) = self.telemetry.receive()? {
             let t0_ns = *self.t0_ns.get_or_insert(sample.t_ns);
             // Every sample is looked at for a fault that rose or fell, whatever the decimation.
             for change in self.faults.changes(&sample, &self.names) {

@@ -36,9 +36,15 @@ pub struct FingerLimits {
 }
 
 /// The client port a command came through: iceoryx2 binds it to the connection the request
-/// arrived on, so a process can speak only as itself.
+/// arrived on, and the kernel a gate connection to its socket, so a process can speak only as
+/// itself.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct ClientPort(pub u128);
+pub enum ClientPort {
+    /// An iceoryx2 request-response client port, by its id.
+    Ipc(u128),
+    /// A connection to the gate (`softfinger_shared::gate`), by the gate's count.
+    Gate(u64),
+}
 
 /// The client holding a finger.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -380,7 +386,7 @@ mod tests {
 
     /// A setpoint judged as if each client id spoke through a port of its own.
     fn judged(a: &mut Arbiter, s: &Setpoint, now_ns: u64) -> (Verdict, Vec<(usize, FingerCommand)>) {
-        a.submit(s, ClientPort(u128::from(s.client_id)), now_ns)
+        a.submit(s, ClientPort::Ipc(u128::from(s.client_id)), now_ns)
     }
 
     fn code(verdict: &Verdict) -> u8 {
@@ -501,7 +507,7 @@ mod tests {
     #[test]
     fn a_command_speaks_for_its_port_whatever_client_id_it_claims() {
         let mut a = arbiter();
-        let (owner, forger) = (ClientPort(0xa), ClientPort(0xb));
+        let (owner, forger) = (ClientPort::Ipc(0xa), ClientPort::Ipc(0xb));
         let held = Setpoint { priority: 200, ..setpoint(7, 1, 40.0) };
         assert_eq!(a.submit(&held, owner, NOW).0, Verdict::Accepted);
         // Another process claims the owner's client id, with the last sequences there are.

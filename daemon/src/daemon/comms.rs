@@ -24,6 +24,8 @@ use softfinger_shared::{
 
 use crate::daemon::arbiter::ClientPort;
 use crate::daemon::core::{Core, Outbox, reply};
+use crate::daemon::files::{self, NotOwned};
+use crate::daemon::gate::{Gate, GateError, Opened};
 use crate::daemon::housekeeping::Report;
 use crate::rt::clock::Clock;
 use crate::rt::thread::StatsOutput;
@@ -61,6 +63,13 @@ pub struct Ports {
     events: Notifier<ipc::Service>,
 }
 
+impl Ports {
+    /// The instance's iceoryx2 configuration.
+    pub fn config(&self) -> &iceoryx2::config::Config {
+        self.node.config()
+    }
+}
+
 /// Creates the services of `instance` with the daemon's QoS, after removing what dead processes of
 /// the instance left. A service that outlived its daemon because a client still holds it is opened
 /// again with the same QoS (only the daemon ever creates them, so the QoS always agree).
@@ -70,6 +79,7 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
     if softfinger_shared::live_daemons(&config) > 0 {
         return Err(CommsError::AlreadyRunning { instance: instance.to_owned() });
     }
+    files::check_owned(&config).map_err(|source| CommsError::NotOwned { instance: instance.to_owned(), source })?;
     if let Some(lacking) = softfinger_shared::shared_memory::lacking(softfinger_shared::shared_memory::DAEMON_NEEDS) {
         return Err(CommsError::NoSharedMemory { instance: instance.to_owned(), lacking });
     }
@@ -80,6 +90,7 @@ pub fn create(instance: &str) -> Result<Ports, CommsError> {
         .config(&config)
         .create::<ipc::Service>()
         .map_err(fail("node", instance))?;
+    files::keep_to_user(&config).map_err(fail("node counter", instance))?;
     let name = |s: &'static str| ServiceName::new(s).map_err(fail(s, instance));
     let command_service = node
         .service_builder(&name(service::COMMAND)?)
@@ -206,6 +217,18 @@ pub enum CommsError {
     NoSharedMemory { instance: String, lacking: softfinger_shared::shared_memory::Lacking },
     #[error(transparent)]
     Instance(#[from] softfinger_shared::InstanceNameError),
+    #[error("instance {instance:?}: {source}")]
+    NotOwned {
+        instance: String,
+        #[source]
+        source: NotOwned,
+    },
+    #[error("the gate of instance {instance:?}: {source}")]
+    Gate {
+        instance: String,
+        #[source]
+        source: GateError,
+    },
     #[error("iceoryx2 {what} of instance {instance:?}: {source}")]
     Iceoryx {
         what: &'static str,
@@ -234,10 +257,18 @@ pub struct CommsCounters {
     pub receive_errors: u64,
 }
 
-/// The core's outbox on the wire: telemetry on its publisher, events on the notifier, reports to
-/// the housekeeping thread; a failed send is counted.
+/// Opens the gate of `instance` in the socket folder (`softfinger_shared::gate::socket_dir`), once
+/// `create` has made sure that no other daemon serves the instance.
+pub fn open_gate(instance: &str) -> Result<(Gate, Opened), CommsError> {
+    Gate::open(&softfinger_shared::gate::socket_dir(), instance)
+        .map_err(|source| CommsError::Gate { instance: instance.to_owned(), source })
+}
+
+/// The core's outbox on the wire: telemetry on its publisher and the gate, events on the notifier
+/// and the gate, reports to the housekeeping thread; a failed send is counted.
 struct Wire<'a> {
     ports: &'a Ports,
+    gate: &'a mut Gate,
     log: &'a std::sync::mpsc::Sender<Report>,
     counters: &'a mut CommsCounters,
 }
@@ -247,10 +278,12 @@ impl Outbox for Wire<'_> {
         if self.ports.telemetry.send_copy(*sample).is_err() {
             self.counters.send_errors += 1;
         }
+        self.gate.telemetry(sample);
     }
 
     fn event(&mut self, id: usize) {
         notify(self.ports, id, self.counters);
+        self.gate.event(id);
     }
 
     fn report(&mut self, report: Report) {
@@ -262,6 +295,7 @@ impl Outbox for Wire<'_> {
 /// status and the log, and the log's lines go to `log`. Fails only if the WaitSet cannot be set up.
 pub fn serve<C: Clock>(
     ports: &Ports,
+    gate: &mut Gate,
     core: &mut Core,
     stats: &mut StatsOutput,
     log: &std::sync::mpsc::Sender<Report>,
@@ -298,36 +332,46 @@ pub fn serve<C: Clock>(
         }
         // Commands are answered on every wake, whoever woke the thread: a client that sends
         // without notifying is still served within a tick.
-        answer_commands(ports, core, log, clock, &mut counters);
+        answer_commands(ports, gate, core, log, clock, &mut counters);
+        answer_gate(ports, gate, core, log, clock, &mut counters);
         let now = clock.now_ns();
         if now.saturating_sub(last_wake_ns) > PAUSE_NS {
             let _ = log.send(Report::Paused { ms: (now - last_wake_ns) / 1_000_000 });
         }
         last_wake_ns = now;
         if !ticked {
+            gate.flush();
             continue;
         }
         ticks += 1;
         refuse_legacy_setpoints(ports, core.epoch(), &mut counters);
         answer_config_requests(ports, &core.template().config_toml, &mut counters);
-        core.tick(now, &mut Wire { ports, log, counters: &mut counters });
+        core.tick(now, &mut Wire { ports, gate: &mut *gate, log, counters: &mut counters });
         if ticks % CLEANUP_TICKS == 0 {
             // Clients that died (SIGKILL, a crash) leave their nodes' files behind.
             softfinger_shared::remove_dead_nodes(ports.node.config());
             let connected = connected_clients(ports);
-            core.forget_ports(|port| connected.contains(&port));
+            core.forget_ports(|port| match port {
+                ClientPort::Ipc(_) => connected.contains(&port),
+                ClientPort::Gate(id) => gate.connected(id),
+            });
         }
         if ticks % STATS_LOG_TICKS == 0 {
             let _ = log.send(Report::Stats(*stats.read()));
         }
         if ticks % STATUS_TICKS == 1 {
-            if ports.status.send_copy(core.status(now, stats.read())).is_err() {
+            let status = core.status(now, stats.read());
+            if ports.status.send_copy(status).is_err() {
                 counters.send_errors += 1;
             }
+            gate.status(&status);
             notify(ports, event::STATUS_PUBLISHED, &mut counters);
         }
+        gate.flush();
     }
     notify(ports, event::SHUTDOWN, &mut counters);
+    gate.event(event::SHUTDOWN);
+    gate.shut_down();
     Ok(counters)
 }
 
@@ -335,7 +379,7 @@ pub fn serve<C: Clock>(
 fn connected_clients(ports: &Ports) -> Vec<ClientPort> {
     let mut connected = Vec::new();
     ports.command_service.dynamic_config().list_clients(|client| {
-        connected.push(ClientPort(client.client_id.value()));
+        connected.push(ClientPort::Ipc(client.client_id.value()));
         CallbackProgression::Continue
     });
     connected
@@ -352,6 +396,7 @@ fn notify(ports: &Ports, id: usize, counters: &mut CommsCounters) {
 /// verdicts are there.
 fn answer_commands<C: Clock>(
     ports: &Ports,
+    gate: &mut Gate,
     core: &mut Core,
     log: &std::sync::mpsc::Sender<Report>,
     clock: &C,
@@ -360,8 +405,9 @@ fn answer_commands<C: Clock>(
     let answered = drain(
         || ports.commands.receive(),
         |request, counters| {
-            let port = ClientPort(request.origin().value());
-            let reply = core.command(request.payload(), port, clock.now_ns(), &mut Wire { ports, log, counters });
+            let port = ClientPort::Ipc(request.origin().value());
+            let wire = &mut Wire { ports, gate: &mut *gate, log, counters };
+            let reply = core.command(request.payload(), port, clock.now_ns(), wire);
             if request.send_copy(reply).is_err() {
                 counters.send_errors += 1;
             }
@@ -370,6 +416,22 @@ fn answer_commands<C: Clock>(
     );
     if answered > 0 {
         notify(ports, event::REPLIED, counters);
+    }
+}
+
+/// Judges every setpoint that arrived through the gate and queues each verdict for its connection.
+fn answer_gate<C: Clock>(
+    ports: &Ports,
+    gate: &mut Gate,
+    core: &mut Core,
+    log: &std::sync::mpsc::Sender<Report>,
+    clock: &C,
+    counters: &mut CommsCounters,
+) {
+    for (id, setpoint) in gate.take_setpoints(core.epoch(), &core.template().config_toml) {
+        let wire = &mut Wire { ports, gate: &mut *gate, log, counters: &mut *counters };
+        let verdict = core.command(&setpoint, ClientPort::Gate(id), clock.now_ns(), wire);
+        gate.reply(id, &verdict);
     }
 }
 

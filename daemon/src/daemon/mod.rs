@@ -4,6 +4,8 @@
 pub mod arbiter;
 pub mod comms;
 pub mod core;
+pub mod files;
+pub mod gate;
 pub mod housekeeping;
 pub mod run;
 pub mod supervisor;

@@ -12,6 +12,8 @@ use crate::config::{BackendKind, Config};
 use crate::daemon::arbiter::{Arbiter, FingerLimits};
 use crate::daemon::comms;
 use crate::daemon::core::{Core, StatusTemplate};
+use crate::daemon::files;
+use crate::daemon::gate::Opened;
 use crate::daemon::housekeeping;
 use crate::daemon::supervisor::{self, Supervisor};
 use crate::hw::hardware_hand::HardwareHand;
@@ -182,6 +184,7 @@ fn serve<B: Backend + Truth + Send + 'static, C: Clock + Clone + Send + 'static>
     let (hand, loop_ports) = hand_loop(config, backend);
     let (heartbeat, emergency) = (hand.heartbeat(), hand.emergency_stop());
     let ports = comms::create(instance)?;
+    let (mut gate, opened) = comms::open_gate(instance)?;
 
     let (stop, mut stats_in, mut stats_out) = loop_channels();
     let settings =
@@ -217,6 +220,7 @@ fn serve<B: Backend + Truth + Send + 'static, C: Clock + Clone + Send + 'static>
         config.control_loop.rate_hz,
         if report.real_time() { ", SCHED_FIFO, memory locked" } else { "" }
     );
+    log_gate(&opened);
     let (log, housekeeper) = housekeeping::spawn().map_err(thread("housekeeping"))?;
     let supervisor = Supervisor {
         heartbeat: Arc::clone(&heartbeat),
@@ -235,7 +239,12 @@ fn serve<B: Backend + Truth + Send + 'static, C: Clock + Clone + Send + 'static>
         }
     }
     let started = clock.now_ns();
-    let served = comms::serve(&ports, &mut core, &mut stats_out, &log, &clock, signalled);
+    let served = comms::serve(&ports, &mut gate, &mut core, &mut stats_out, &log, &clock, signalled);
+    let gate_dropped = gate.telemetry_dropped;
+    drop(gate);
+    let config_of_instance = ports.config().clone();
+    drop(ports);
+    files::remove_node_counter(&config_of_instance);
     supervisor::notify_stopping();
     drop(log);
     let _ = housekeeper.join();
@@ -245,15 +254,36 @@ fn serve<B: Backend + Truth + Send + 'static, C: Clock + Clone + Send + 'static>
     let counters = served?;
     let stats = *stats_out.read();
     tracing::info!(
-        "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped, {} hardware errors, {} send and {} receive errors",
+        "stopped after {:.1} s: every finger vented; {} cycles, {} overruns, max wake-up latency {} µs, {} telemetry samples dropped ({} more not sent to gate clients that read too slowly), {} hardware errors, {} send and {} receive errors",
         (clock.now_ns() - started) as f64 * 1e-9,
         stats.cycles,
         stats.overruns,
         stats.max_wake_latency_ns / 1000,
         stats.telemetry_dropped,
+        gate_dropped,
         stats.hardware_errors,
         counters.send_errors,
         counters.receive_errors,
     );
     Ok(())
+}
+
+/// Says who besides this user can reach the daemon.
+fn log_gate(opened: &Opened) {
+    match opened {
+        Opened::Off { dir, why } if dir.exists() => {
+            tracing::warn!("gate off ({}: {why}): only this user's processes reach the daemon", dir.display())
+        }
+        Opened::Off { dir, why } => {
+            tracing::info!("gate off ({}: {why}): only this user's processes reach the daemon", dir.display())
+        }
+        Opened::On { sockets } => {
+            for (path, group) in sockets {
+                match group {
+                    Ok(group) => tracing::info!("gate: {} for group {group}", path.display()),
+                    Err(why) => tracing::warn!("gate: {} for this user and root only: {why}", path.display()),
+                }
+            }
+        }
+    }
 }

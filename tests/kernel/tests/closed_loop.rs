@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 use softfinger_client::{ClientError, Hand, setpoint_kind};
-use softfinger_shared::{Telemetry, mode, refusal};
+use softfinger_shared::{mode, refusal};
 use softfinger_tests::kernel::devices::sim_lines;
 use softfinger_tests::kernel::{KERNEL_HAND, helper};
 
@@ -113,7 +113,7 @@ fn command_through_stalls(hand: &mut Hand, finger: &str, angle_deg: f64) -> Resu
     hand.command(finger, setpoint_kind::ANGLE, angle_deg, 1, 0)
 }
 
-type TelemetrySubscriber = iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, Telemetry, ()>;
+type TelemetrySubscriber = softfinger_client::TelemetryStream;
 
 /// What one round measured.
 struct Round {
@@ -169,7 +169,7 @@ fn run_round(
                 }
                 estimates += 1;
             }
-            last = Some(*s);
+            last = Some(s);
         }
         std::thread::sleep(Duration::from_millis(2));
     }

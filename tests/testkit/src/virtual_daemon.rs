@@ -107,7 +107,7 @@ impl VirtualDaemon {
     /// The command `setpoint` taken now, as the comms thread takes it: its reply.
     pub fn submit(&mut self, setpoint: &Setpoint) -> SetpointReply {
         // Each client id speaks through a port of its own, as each process does.
-        self.core.command(setpoint, ClientPort(u128::from(setpoint.client_id)), self.now_ns, &mut self.out)
+        self.core.command(setpoint, ClientPort::Ipc(u128::from(setpoint.client_id)), self.now_ns, &mut self.out)
     }
 
     /// One loop cycle `periods_late` periods after it was due (0: on time), then the comms ticks

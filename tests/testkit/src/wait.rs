@@ -4,12 +4,10 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::ipc;
 use softfinger_shared::Telemetry;
 
-/// A telemetry subscriber of `Hand::telemetry`.
-pub type TelemetrySubscriber = Subscriber<ipc::Service, Telemetry, ()>;
+/// A telemetry stream of `Hand::telemetry`.
+pub type TelemetrySubscriber = softfinger_client::TelemetryStream;
 
 /// Reads telemetry until `done` holds for `samples` samples in a row and returns the last of
 /// them; after `within` the test fails, naming `what`, with the fingers (`names`) as the last
@@ -27,10 +25,10 @@ pub fn wait_for(
     let (mut run, mut last) = (0, None);
     loop {
         while let Some(sample) = telemetry.receive().expect("a telemetry sample") {
-            last = Some(*sample);
+            last = Some(sample);
             run = if done(&sample) { run + 1 } else { 0 };
             if run >= samples {
-                return *sample;
+                return sample;
             }
         }
         if Instant::now() >= deadline {

@@ -1,6 +1,7 @@
 """A client of fingerd over iceoryx2's Python bindings, written from docs/ipc.md (protocol 2):
 connect to an instance, command fingers (angle, pressure, vent, release, clear-fault), hold one
-under a lease that a thread renews, read the status, the telemetry and the daemon's events."""
+under a lease that a thread renews, read the status, the telemetry and the daemon's events. A
+process of another user than the daemon's reaches it through the gate (docs/access.md)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,11 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Iterator, Optional, TypeVar
+from typing import Any, Callable, Iterator, Optional, TypeVar
 
 import iceoryx2 as iox2
 
+from softfinger import _gate as gate
 from softfinger import _wire as wire
 
 DEFAULT_INSTANCE = "softfinger"
@@ -45,6 +47,7 @@ class Reason(enum.IntEnum):
     FAULTED = 9
     DAEMON_RESTARTED = 10
     UNBOUND_LEASE = 11
+    WATCH_ONLY = 12
 
 
 class Mode(enum.IntEnum):
@@ -125,6 +128,32 @@ class Timeout(SoftfingerError):
     """No answer in time."""
 
 
+class NotAMember(SoftfingerError):
+    """The gate's sockets refuse this user: the message names the group to join."""
+
+
+class GateClosed(SoftfingerError):
+    """The daemon closed a gate connection: too many connections, or a protocol error."""
+
+
+def _gate_error(e: gate.Ended) -> SoftfingerError:
+    if e.why == "gone":
+        return DaemonGone(str(e))
+    if e.why == "restarted":
+        return DaemonRestarted(str(e))
+    return GateClosed(str(e))
+
+
+def _gate_link(instance: str) -> Optional[gate.GateLink]:
+    """The gate connection this process must take to `instance`, if it must (another user's daemon)."""
+    try:
+        return gate.GateLink.for_instance(instance)
+    except gate.NotAMember as e:
+        raise NotAMember(str(e)) from None
+    except gate.Ended as e:
+        raise NoDaemon(str(e)) from None
+
+
 class Refused(SoftfingerError):
     """The daemon refused a command; `code` is a `Reason`."""
 
@@ -180,6 +209,8 @@ def _config(instance: str) -> "iox2.config.Config":
         raise ValueError(f"instance {instance!r} must be 1 to 32 ASCII letters, digits, '_' or '-'")
     config = iox2.config.default()
     config.global_cfg.prefix = iox2.FileName.new(f"sf_{instance}_")
+    # A folder of the user's own for iceoryx2's other files (`softfinger_shared::root_path`).
+    config.global_cfg.root_path = iox2.Path.new(f"/tmp/softfinger-{os.geteuid()}/")
     return config
 
 
@@ -261,6 +292,40 @@ ALL_FINGERS = "*"
 UNBOUND_EPOCH = 0
 
 
+def _setpoint(
+    finger: "wire.FingerName", kind: Kind, value: float, priority: int, lease_ms: int, ids: tuple[int, int], epoch: int
+) -> wire.Setpoint:
+    """A command of client `ids[0]` with sequence `ids[1]`, stamped now."""
+    return wire.Setpoint(
+        version=wire.PROTOCOL_VERSION,
+        kind=int(kind),
+        priority=priority,
+        lease_ms=lease_ms,
+        finger=finger,
+        client_id=ids[0],
+        sequence=ids[1],
+        timestamp_ns=_monotonic_ns(),
+        angle_deg=value if kind == Kind.ANGLE else 0.0,
+        pressure_kpa=value if kind == Kind.PRESSURE else 0.0,
+        epoch=epoch,
+    )
+
+
+def _gate_verdict(link: gate.GateLink, sequence: int, deadline: float) -> Optional[wire.SetpointReply]:
+    """The verdict on `sequence` through the gate, waiting until `deadline` (None past it)."""
+    try:
+        while True:
+            for reply in list(link.replies):
+                if reply.sequence == sequence:
+                    link.replies.remove(reply)
+                    return reply
+            if time.monotonic() >= deadline:
+                return None
+            link.sleep(deadline)
+    except gate.Ended as e:
+        raise _gate_error(e) from None
+
+
 class _Commands:
     """The command ports of a connection (a `command` client, a `command_ready` notifier) and the
     verdicts that came back."""
@@ -276,27 +341,12 @@ class _Commands:
         self._pending: deque[tuple[int, Any]] = deque()
         self.answered: deque[wire.SetpointReply] = deque(maxlen=64)
 
-    def send(
-        self, finger: "wire.FingerName", kind: Kind, value: float, priority: int, lease_ms: int, ids: tuple[int, int], epoch: int
-    ) -> None:
-        """Sends a command of client `ids[0]` with sequence `ids[1]`, stamped now."""
-        setpoint = wire.Setpoint(
-            version=wire.PROTOCOL_VERSION,
-            kind=int(kind),
-            priority=priority,
-            lease_ms=lease_ms,
-            finger=finger,
-            client_id=ids[0],
-            sequence=ids[1],
-            timestamp_ns=_monotonic_ns(),
-            angle_deg=value if kind == Kind.ANGLE else 0.0,
-            pressure_kpa=value if kind == Kind.PRESSURE else 0.0,
-            epoch=epoch,
-        )
+    def send(self, setpoint: wire.Setpoint) -> None:
+        """Sends a command (`_setpoint`) and wakes the daemon."""
         if len(self._pending) == 8:
             # The oldest verdict is forgotten; the daemon still judges that command.
             self._pending.popleft()[1].delete()
-        self._pending.append((ids[1], self._client.send_copy(setpoint)))
+        self._pending.append((setpoint.sequence, self._client.send_copy(setpoint)))
         self._ready.notify()
 
     def collect(self) -> None:
@@ -339,10 +389,12 @@ class Commander:
     def __init__(self, instance: Optional[str] = None) -> None:
         self.instance = instance or os.environ.get("SOFTFINGER_INSTANCE", DEFAULT_INSTANCE)
         self._config = _config(self.instance)
-        self._node = _node(self._config)
-        self._commands = _Commands(self._node, self.instance)
-        if not _live_daemon(self._config):
-            raise NoDaemon(f"no fingerd is running on instance {self.instance!r} (its services are a dead one's)")
+        self._link = _gate_link(self.instance)
+        if self._link is None:
+            self._node = _node(self._config)
+            self._commands = _Commands(self._node, self.instance)
+            if not _live_daemon(self._config):
+                raise NoDaemon(f"no fingerd is running on instance {self.instance!r} (its services are a dead one's)")
         self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
         self._sequence = 0
 
@@ -352,8 +404,18 @@ class Commander:
 
     def _command(self, finger: "wire.FingerName", kind: Kind, value: float, priority: int) -> None:
         self._sequence += 1
-        self._commands.send(finger, kind, value, priority, 0, (self.client_id, self._sequence), UNBOUND_EPOCH)
+        setpoint = _setpoint(finger, kind, value, priority, 0, (self.client_id, self._sequence), UNBOUND_EPOCH)
         deadline = time.monotonic() + 1.0
+        if self._link is not None:
+            try:
+                self._link.send(gate.SETPOINT, bytes(setpoint))
+            except gate.Ended as e:
+                raise _gate_error(e) from None
+            answer = _gate_verdict(self._link, self._sequence, deadline)
+            if answer is None:
+                raise NotResponding(f"fingerd on {self.instance!r} is not responding (no verdict in 1 s)")
+            return _outcome(answer, self.instance)
+        self._commands.send(setpoint)
         while (reply := self._commands.take(self._sequence)) is None:
             if time.monotonic() >= deadline:
                 if _live_daemon(self._config):
@@ -386,24 +448,27 @@ def connect(instance: Optional[str] = None, timeout_s: float = 1.0) -> "Hand":
 
 
 class Hand:
-    """A connection to one hand. Its iceoryx2 ports belong to the thread that made it."""
+    """A connection to one hand: over iceoryx2 for a process of the daemon's user (its ports
+    belong to the thread that made it), through the gate for one of another user."""
 
     def __init__(self, instance: str, timeout_s: float = 1.0, epoch: Optional[int] = None) -> None:
         self.instance = instance
         self._config = _config(instance)
-        self._node = _node(self._config)
-        try:
-            self._status = _service(self._node, "status").publish_subscribe(wire.Status).open()
-        except iox2.PublishSubscribeOpenError as e:
-            raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
-        self._status_subscriber = self._status.subscriber_builder().create()
-        try:
-            events = _service(self._node, "events").event().open()
-        except iox2.EventOpenError as e:
-            raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
-        # Every wait of this connection sleeps on the daemon's events (a status, a verdict) and
-        # looks again at what it waits for.
-        self._wake = events.listener_builder().create()
+        self._link = _gate_link(instance)
+        if self._link is None:
+            self._node = _node(self._config)
+            try:
+                self._status = _service(self._node, "status").publish_subscribe(wire.Status).open()
+            except iox2.PublishSubscribeOpenError as e:
+                raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
+            self._status_subscriber = self._status.subscriber_builder().create()
+            try:
+                events = _service(self._node, "events").event().open()
+            except iox2.EventOpenError as e:
+                raise NoDaemon(f"no fingerd is running on instance {instance!r} ({e})") from e
+            # Every wait of this connection sleeps on the daemon's events (a status, a verdict)
+            # and looks again at what it waits for.
+            self._wake = events.listener_builder().create()
         self.client_id = (os.getpid() << 32) | (_monotonic_ns() & 0xFFFF_FFFF)
         self._sequence = 0
         self._command_ports: Optional[_Commands] = None
@@ -423,14 +488,27 @@ class Hand:
 
     # --- status -----------------------------------------------------------------------------
 
-    def _read_statuses(self) -> None:
-        """Takes the statuses that have arrived in: the watch of the daemon's life, and `_unread`."""
+    def _arrived(self) -> Iterator[wire.Status]:
+        """The statuses that have arrived, oldest first."""
+        if self._link is not None:
+            try:
+                self._link.poll()
+            except gate.Ended as e:
+                raise _gate_error(e) from None
+            while self._link.statuses:
+                yield self._link.statuses.popleft()
+            return
         while True:
             sample = self._status_subscriber.receive()
             if sample is None:
                 return
             status = _copy(sample.payload(), wire.Status)
             sample.delete()
+            yield status
+
+    def _read_statuses(self) -> None:
+        """Takes the statuses that have arrived in: the watch of the daemon's life, and `_unread`."""
+        for status in self._arrived():
             if status.cycles != self._heard_cycles or status.epoch != self._heard_epoch:
                 self._heard_at = time.monotonic()
             self._heard_cycles, self._heard_epoch = status.cycles, status.epoch
@@ -442,8 +520,15 @@ class Hand:
         return status
 
     def _wait_alive(self, timeout_s: float) -> wire.Status:
-        """A status newer than the kept one: only a live daemon publishes (every 100 ms)."""
+        """A status newer than the kept one: only a live daemon publishes (every 100 ms). Through
+        the gate, the first status is a live daemon's."""
         deadline = time.monotonic() + timeout_s
+        if self._link is not None:
+            while (status := self._take_status()) is None:
+                if time.monotonic() >= deadline:
+                    raise NotResponding(f"fingerd on {self.instance!r} is not responding (no status through the gate)")
+                self._sleep_until_woken(deadline)
+            return status
         first_cycles = None
         while True:
             status = self._take_status()
@@ -475,7 +560,7 @@ class Hand:
         if silent_s < SILENCE_BEFORE_LOOKING_S or now - self._looked_at < LOOK_INTERVAL_S:
             return
         self._looked_at = now
-        if not _live_daemon(self._config):
+        if self._link is None and not _live_daemon(self._config):
             raise DaemonGone(f"fingerd on {self.instance!r} has gone (its process ended) while this client used it")
         if silent_s >= SILENCE_BEFORE_GIVING_UP_S:
             raise NotResponding(f"fingerd on {self.instance!r} is not responding (alive, but publishes no status)")
@@ -518,7 +603,12 @@ class Hand:
         """Sleeps until the daemon raises an event or `deadline` (time.monotonic) passes, or for
         one status period at most: an event can be missed, and the caller looks again then."""
         left = min(deadline - time.monotonic(), MISSED_WAKE_UP_BOUND_S)
-        if left > 0:
+        if left > 0 and self._link is not None:
+            try:
+                self._link.sleep(time.monotonic() + left)
+            except gate.Ended as e:
+                raise _gate_error(e) from None
+        elif left > 0:
             # Never a zero timeout: iceoryx2 would wait for ever on it.
             self._wake.timed_wait(iox2.Duration.from_secs_f64(max(left, 1e-4)))
 
@@ -529,6 +619,18 @@ class Hand:
 
     def config_toml(self, timeout_s: float = 2.0) -> str:
         """The configuration the daemon runs with, every default written out, as TOML."""
+        if self._link is not None:
+            try:
+                self._link.send(gate.CONFIG_REQUEST)
+                deadline = time.monotonic() + timeout_s
+                while self._link.config is None:
+                    if time.monotonic() >= deadline:
+                        raise Timeout(f"no configuration from instance {self.instance!r}")
+                    self._link.sleep(deadline)
+            except gate.Ended as e:
+                raise _gate_error(e) from None
+            toml, self._link.config = self._link.config, None
+            return toml
         service = _service(self._node, "config").request_response(wire.ConfigRequest, wire.ConfigText).open()
         client = service.client_builder().create()
         pending = client.send_copy(wire.ConfigRequest(version=wire.PROTOCOL_VERSION))
@@ -560,17 +662,30 @@ class Hand:
     def send(self, finger: str, kind: Kind, value: float = 0.0, priority: int = 1, lease_ms: int = 0) -> int:
         """Sends a command without waiting for its verdict; returns its sequence number."""
         name = _finger_name(finger)
-        ports = self._ports()
-        ports.collect()
+        ports = self._ports() if self._link is None else None
+        if ports is not None:
+            ports.collect()
         self._sequence += 1
-        ports.send(name, kind, value, priority, lease_ms, (self.client_id, self._sequence), self.epoch)
+        setpoint = _setpoint(name, kind, value, priority, lease_ms, (self.client_id, self._sequence), self.epoch)
+        if ports is not None:
+            ports.send(setpoint)
+        elif self._link is not None:
+            try:
+                self._link.send(gate.SETPOINT, bytes(setpoint))
+            except gate.Ended as e:
+                raise _gate_error(e) from None
         return self._sequence
 
     def verdict(self, sequence: int, timeout_s: float = 1.0) -> None:
         """Waits for the verdict on command `sequence` (on the daemon's `replied` event); raises
         `Refused` or `DaemonRestarted` if it is not an acceptance."""
-        ports = self._ports()
         deadline = time.monotonic() + timeout_s
+        if self._link is not None:
+            answer = _gate_verdict(self._link, sequence, deadline)
+            if answer is None:
+                raise Timeout(f"no verdict from fingerd on command {sequence}")
+            return _outcome(answer, self.instance)
+        ports = self._ports()
         while (reply := ports.take(sequence)) is None:
             if time.monotonic() >= deadline:
                 raise Timeout(f"no verdict from fingerd on command {sequence}")
@@ -579,10 +694,18 @@ class Hand:
 
     def refusals(self) -> None:
         """Raises the first refusal among the verdicts that have arrived, if any (a restart first)."""
-        ports = self._ports()
-        ports.collect()
-        replies = list(ports.answered)
-        ports.answered.clear()
+        if self._link is not None:
+            try:
+                self._link.poll()
+            except gate.Ended as e:
+                raise _gate_error(e) from None
+            replies = list(self._link.replies)
+            self._link.replies.clear()
+        else:
+            ports = self._ports()
+            ports.collect()
+            replies = list(ports.answered)
+            ports.answered.clear()
         for reply in replies:
             if reply.reason_code == Reason.DAEMON_RESTARTED:
                 _outcome(reply, self.instance)
@@ -627,29 +750,67 @@ class Hand:
         """Every telemetry sample from now on (copies; see docs/ipc.md), until `timeout_s` passes
         without one (None: forever). Raises as `check_daemon` does when the daemon restarts or goes,
         and `DaemonRestarted` at a sample of another run (its cycle not after the last)."""
-        subscriber = (
-            _service(self._node, "telemetry").publish_subscribe(wire.Telemetry).open().subscriber_builder().create()
-        )
+        receive = self._telemetry_source()
         last = time.monotonic()
         last_cycle = -1
         while True:
-            sample = subscriber.receive()
-            if sample is None:
+            value = receive()
+            if value is None:
                 self.check_daemon()
                 if timeout_s is not None and time.monotonic() - last > timeout_s:
                     return
                 time.sleep(0.0005)
                 continue
             last = time.monotonic()
-            value = _copy(sample.payload(), wire.Telemetry)
-            sample.delete()
             if value.cycle <= last_cycle:
                 raise DaemonRestarted(f"fingerd on {self.instance!r} restarted: its telemetry counts cycles anew")
             last_cycle = value.cycle
             yield value
 
+    def _telemetry_source(self) -> Callable[[], Optional[wire.Telemetry]]:
+        """A function that returns the next telemetry sample (a copy), or None if none has come."""
+        if self._link is not None:
+            link = self._link.again()
+            link.send(gate.WATCH_TELEMETRY)
+
+            def through_gate() -> Optional[wire.Telemetry]:
+                if not link.telemetry:
+                    try:
+                        link.poll()
+                    except gate.Ended as e:
+                        raise _gate_error(e) from None
+                return link.telemetry.popleft() if link.telemetry else None
+
+            return through_gate
+        subscriber = (
+            _service(self._node, "telemetry").publish_subscribe(wire.Telemetry).open().subscriber_builder().create()
+        )
+
+        def over_ipc() -> Optional[wire.Telemetry]:
+            sample = subscriber.receive()
+            if sample is None:
+                return None
+            value = _copy(sample.payload(), wire.Telemetry)
+            sample.delete()
+            return value
+
+        return over_ipc
+
     def events(self, timeout_s: float) -> list[int]:
         """The daemon's events (`Event` ids) that arrive within `timeout_s`."""
+        if self._link is not None:
+            if not hasattr(self, "_events_link"):
+                self._events_link = self._link.again()
+            deadline = time.monotonic() + max(timeout_s, 0.0)
+            try:
+                self._events_link.poll()
+                while not self._events_link.events and time.monotonic() < deadline:
+                    self._events_link.sleep(deadline)
+            except gate.Ended as e:
+                raise _gate_error(e) from None
+            ids = list(self._events_link.events)
+            self._events_link.events.clear()
+            return ids
         if not hasattr(self, "_listener"):
             self._listener = _service(self._node, "events").event().open().listener_builder().create()
         if timeout_s <= 0:
