@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use softfinger::calibrate;
 use softfinger::config::{Config, ControllerKind, SIM_CONFIG};
+use softfinger::daemon::files;
 use softfinger::sim::{metrics, outputs, runner, scenario::Scenario};
 
 #[derive(Parser)]
@@ -82,6 +83,17 @@ enum Command {
         /// The calibration table (CSV).
         table: PathBuf,
     },
+    /// Remove the files of an instance in /dev/shm that another user than OWNER made; run as root
+    /// before the daemon starts (the unit does): such a file would keep OWNER's daemon from
+    /// starting (docs/access.md). Prints each file removed.
+    Clean {
+        /// The instance [default: $SOFTFINGER_INSTANCE, else "softfinger"].
+        #[arg(long)]
+        instance: Option<String>,
+        /// The user the daemon runs as.
+        #[arg(long)]
+        owner: String,
+    },
     /// Check a configuration file: exit 0 if valid, 2 with the key and line if not.
     CheckConfig {
         /// The configuration file (TOML).
@@ -122,6 +134,7 @@ fn main() -> ExitCode {
                 commission(config.as_deref(), finger.as_deref(), seed, &out)
             }
             Command::Calibrate { table } => calibrate_table(&table),
+            Command::Clean { instance, owner } => clean(instance, &owner),
             Command::CheckConfig { file } => check_config(&file),
         };
     match result {
@@ -270,6 +283,25 @@ fn load_config(path: Option<&Path>) -> Result<Config, Failure> {
     .map_err(Failure::input)
 }
 
+/// The instance named, else $SOFTFINGER_INSTANCE, else the default.
+fn instance_or_default(instance: Option<String>) -> String {
+    instance
+        .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
+        .unwrap_or_else(|| softfinger_shared::service::DEFAULT_INSTANCE.to_owned())
+}
+
+fn clean(instance: Option<String>, owner: &str) -> Result<(), Failure> {
+    let instance = instance_or_default(instance);
+    let config = softfinger_shared::iceoryx_config(&instance).map_err(Failure::input)?;
+    let user = nix::unistd::User::from_name(owner)
+        .map_err(Failure::runtime)?
+        .ok_or_else(|| Failure::Input(format!("--owner: there is no user {owner:?} on this machine")))?;
+    for removed in files::remove_foreign(&config, user.uid.as_raw()).map_err(Failure::runtime)? {
+        println!("removed {} (uid {})", removed.path.display(), removed.owner);
+    }
+    Ok(())
+}
+
 fn run(
     config_path: Option<&Path>,
     instance: Option<String>,
@@ -277,9 +309,7 @@ fn run(
     finger: Option<&str>,
 ) -> Result<(), Failure> {
     let config = load_config(config_path)?;
-    let instance = instance
-        .or_else(|| std::env::var("SOFTFINGER_INSTANCE").ok())
-        .unwrap_or_else(|| softfinger_shared::service::DEFAULT_INSTANCE.to_owned());
+    let instance = instance_or_default(instance);
     softfinger_shared::iceoryx_config(&instance).map_err(Failure::input)?;
     let mut plant_events = Vec::new();
     if let Some(scenario) = scenario {

@@ -220,3 +220,19 @@ fn the_adversarial_corpus_is_refused_by_name_or_runs() {
         }
     }
 }
+
+#[test]
+fn clean_names_an_unknown_owner_and_leaves_an_instance_of_its_own_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = fingerd(&["clean", "--instance", "cli-clean", "--owner", "no-such-user-here"], dir.path());
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--owner: there is no user \"no-such-user-here\""));
+    let shm = format!("/dev/shm/sf_cli-clean_{}", std::process::id());
+    std::fs::write(&shm, b"").unwrap();
+    let me = nix::unistd::User::from_uid(nix::unistd::geteuid()).unwrap().expect("this user has a name");
+    let out = fingerd(&["clean", "--instance", "cli-clean", "--owner", &me.name], dir.path());
+    let kept = Path::new(&shm).exists();
+    let _ = std::fs::remove_file(&shm);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stdout.is_empty() && kept, "a file of the owner's own is not removed");
+}

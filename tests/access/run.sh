@@ -6,7 +6,8 @@
 #   user itself (over iceoryx2); fingerctl and the Python client each; no file of the instance
 #   writable by others while it runs, none of them left after a SIGTERM;
 # - the daemon refusing to start, named, on a node counter, a socket or an iceoryx2 folder that
-#   another user made;
+#   another user made, and `fingerd clean` (root's, before the unit starts the daemon) removing
+#   such files from /dev/shm;
 # - fingerd as root, reached by the members and the service user, refusing the outsider.
 # The groups are made if missing (and removed after, if made here); the users always, and removed
 # after. Needs the debug build of fingerd and fingerctl (tests/run.sh makes it) and PyPI for the
@@ -148,7 +149,13 @@ check "after SIGTERM no file of the instance is left in /dev/shm" test -z "$(ins
 echo "--- files another user made"
 runuser -u sfacc-outsider -- sh -c "head -c 16 /dev/zero > /dev/shm/$counter"
 check "a node counter of another user's: refused, named" refuses_start sfacc-daemon "$counter: belongs to uid $(id -u sfacc-outsider)"
-rm -f "/dev/shm/$counter"
+check "fingerd clean, as another user, cannot remove it" \
+  says 1 "run this as root" as sfacc-daemon "$work/fingerd" clean --instance "$instance" --owner sfacc-daemon
+check "fingerd clean, as root, removes it" \
+  says 0 "removed /dev/shm/$counter (uid $(id -u sfacc-outsider))" "$work/fingerd" clean --instance "$instance" --owner sfacc-daemon
+start sfacc-daemon > "$work/start.out" 2>&1 || true
+check "then the daemon starts" started
+stop
 install -m 600 -o sfacc-outsider /dev/null "$sockets/$instance.command"
 check "a socket of another user's: refused, named" refuses_start sfacc-daemon "$instance.command: belongs to uid $(id -u sfacc-outsider)"
 rm -f "$sockets/$instance.command"

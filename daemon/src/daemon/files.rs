@@ -1,7 +1,8 @@
 //! The instance's iceoryx2 files. A daemon refuses to start on one that another user made (it
-//! could not trust what it holds); it keeps to its user the one file iceoryx2 makes for everyone
-//! (the node counter, mode 0666: anyone could write it and lock the instance), and removes that
-//! file when it stops and no process of the instance is left.
+//! could not trust what it holds), and root removes those before it starts (`fingerd clean`); it
+//! keeps to its user the one file iceoryx2 makes for everyone (the node counter, mode 0666: anyone
+//! could write it and lock the instance), and removes that file when it stops and no process of
+//! the instance is left.
 
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
@@ -33,6 +34,29 @@ pub fn check_owned(config: &iceoryx2::config::Config) -> Result<(), NotOwned> {
         owned(path, meta)?;
     }
     Ok(())
+}
+
+/// Removes the instance's files in /dev/shm that `owner` does not own (root's work, before the
+/// daemon of `owner` starts); returns them, each with its owner. A file that cannot be removed
+/// (a caller who is not root) fails with its path.
+pub fn remove_foreign(config: &iceoryx2::config::Config, owner: u32) -> Result<Vec<NotOwned>, RemoveError> {
+    let mut removed = Vec::new();
+    for (path, meta) in shared_memory_files(config) {
+        if meta.uid() != owner {
+            std::fs::remove_file(&path).map_err(|source| RemoveError { path: path.clone(), source })?;
+            removed.push(NotOwned { path, owner: meta.uid(), me: owner });
+        }
+    }
+    Ok(removed)
+}
+
+/// A file that could not be removed.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: cannot be removed ({source}): run this as root")]
+pub struct RemoveError {
+    pub path: PathBuf,
+    #[source]
+    pub source: std::io::Error,
 }
 
 /// Takes from group and others every right on the instance's node counter, which iceoryx2 makes
