@@ -18,7 +18,7 @@ use crate::interface::ValveCommand;
 use crate::interface::{CycleTime, PressureInputs, ValveBank};
 use crate::units::{AIR_GAS_CONSTANT, kpa_to_pa, ml_to_m3};
 use analysis::FlowFit;
-use procedure::{Experiment, Record, Step, Valve};
+use procedure::{Experiment, Plan, Record, Step, Valve};
 
 /// The longest pulse tried for the minimum useful pulse, s.
 const LONGEST_PULSE_S: f64 = 5e-3;
@@ -64,11 +64,15 @@ pub enum CommissionError {
 }
 
 /// The experiment for `finger` at `supply_kpa` and a loop period: everything relative to the
-/// finger's ceiling, the lower of its pressure limit and the supply.
-pub fn steps(finger: &FingerConfig, supply_kpa: f64, period_s: f64) -> (Vec<Step>, f64) {
+/// finger's ceiling, the lower of its pressure limit and the supply, with a guard at 95 % of it
+/// that openings of K1 keep below (anticipated by twice the configured valve delay at first, and
+/// by what they overshoot after) and a floor at 5 % that pulses of K2 keep above.
+pub fn plan(finger: &FingerConfig, supply_kpa: f64, period_s: f64) -> Plan {
     let ceiling_pa = kpa_to_pa(finger.limits.max_pressure_kpa.min(supply_kpa));
+    let lead_periods = (2.0 * finger.model.valve_delay_ms * 1e-3 / period_s).max(1.0);
     let periods = |s: f64| (s / period_s).round().max(1.0) as u32;
     let (top, middle, low) = (0.85 * ceiling_pa, 0.4 * ceiling_pa, 0.15 * ceiling_pa);
+    let restart = [0.6 * middle, 1.6 * middle];
     let mut steps = vec![Step::Vent { periods: periods(0.4) }];
     for _ in 0..3 {
         steps.extend([
@@ -83,7 +87,7 @@ pub fn steps(finger: &FingerConfig, supply_kpa: f64, period_s: f64) -> (Vec<Step
     for valve in [Valve::Fill, Valve::Vent] {
         for _ in 0..2 {
             // Start the pulses of K1 below the middle and those of K2 above it, so both have room.
-            let start = if valve == Valve::Fill { 0.6 * middle } else { 1.6 * middle };
+            let start = restart[valve as usize];
             steps.extend([
                 Step::Open { valve: Valve::Fill, until_pa: start, max_periods: periods(2.0) },
                 Step::Hold { periods: periods(0.05) },
@@ -94,7 +98,15 @@ pub fn steps(finger: &FingerConfig, supply_kpa: f64, period_s: f64) -> (Vec<Step
             steps.push(Step::Vent { periods: periods(0.4) });
         }
     }
-    (steps, ceiling_pa)
+    Plan {
+        steps,
+        ceiling_pa,
+        guard_pa: 0.95 * ceiling_pa,
+        floor_pa: 0.05 * ceiling_pa,
+        restart_pa: restart,
+        lead_periods,
+        restart_periods: (periods(3.0), periods(0.05)),
+    }
 }
 
 /// Runs the experiment on finger `index` of a hand (the other fingers vented), one period per
@@ -104,12 +116,11 @@ pub fn run<B: ValveBank + PressureInputs>(
     hand: &mut B,
     fingers: usize,
     index: usize,
-    steps: Vec<Step>,
-    ceiling_pa: f64,
+    plan: Plan,
     period_s: f64,
     mut pace: impl FnMut(&mut B),
 ) -> Result<Record, CommissionError> {
-    let mut experiment = Experiment::new(steps, ceiling_pa, period_s);
+    let mut experiment = Experiment::new(plan, period_s);
     let mut measured = vec![0.0; fingers];
     let mut commands = vec![ValveCommand::Vent; fingers];
     let period_ns = (period_s * 1e9).round() as u64;
@@ -199,8 +210,7 @@ pub fn commission_simulated(config: &Config, finger: &FingerConfig, seed: u64) -
     let period = config.period_s();
     let plant = FingerPlant::new(config.plant_params(finger, supply), seed);
     let mut hand = SimHand::new(vec![plant], PlantTime::Lockstep { period_s: period });
-    let (steps, ceiling) = steps(finger, supply, period);
-    let record = run(&mut hand, 1, 0, steps, ceiling, period, |_| {})?;
+    let record = run(&mut hand, 1, 0, plan(finger, supply, period), period, |_| {})?;
     identify(&record, finger, supply)
 }
 
@@ -211,10 +221,9 @@ pub fn commission_hardware(config: &Config, finger: &FingerConfig) -> Result<Ide
     let index = config.fingers.iter().position(|f| f.name == finger.name).unwrap_or(0);
     let supply = config.supply.pressure_kpa;
     let period = config.period_s();
-    let (steps, ceiling) = steps(finger, supply, period);
     let tick = std::time::Duration::from_secs_f64(period);
     let mut next = std::time::Instant::now() + tick;
-    let record = run(&mut hand, config.fingers.len(), index, steps, ceiling, period, |_| {
+    let record = run(&mut hand, config.fingers.len(), index, plan(finger, supply, period), period, |_| {
         std::thread::sleep(next.saturating_duration_since(std::time::Instant::now()));
         next += tick;
     })?;
@@ -242,5 +251,19 @@ mod tests {
         assert!((found.valve_delay_ms - 1.0).abs() < 0.3, "{found:?}");
         assert!((found.valve_min_on_ms - 1.0).abs() < 0.3, "{found:?}");
         assert!(found.duration_s < 30.0, "{found:?}");
+    }
+
+    #[test]
+    fn commissions_at_every_supply_and_writes_a_configuration_that_is_taken() {
+        for supply_kpa in [380.0, 600.0, 1000.0] {
+            let mut config = config();
+            config.supply.pressure_kpa = supply_kpa;
+            let finger = &config.fingers[0];
+            let found = commission_simulated(&config, finger, 1).unwrap_or_else(|e| panic!("{supply_kpa} kPa: {e}"));
+            assert!((found.valve_conductance / 1e-10 - 1.0).abs() < 0.1, "{supply_kpa} kPa: {found:?}");
+            assert!((found.valve_min_on_ms - 1.0).abs() < 0.3, "{supply_kpa} kPa: {found:?}");
+            let text = config_edit::with_model(crate::config::SIM_CONFIG, "sim.toml", &finger.name, &found).unwrap();
+            Config::parse(&text, "commissioned.toml").unwrap_or_else(|e| panic!("{supply_kpa} kPa: {e}"));
+        }
     }
 }
