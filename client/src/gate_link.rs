@@ -94,12 +94,14 @@ impl GateLink {
         self.send_frame(kind::WATCH_TELEMETRY, &[])
     }
 
+    /// Sends a frame. A daemon gone is an error here, never a SIGPIPE (which fingerctl restores
+    /// to end quietly on a closed stdout): std sends on Unix sockets with MSG_NOSIGNAL.
     fn send_frame(&mut self, frame: u32, payload: &[u8]) -> Result<(), ClientError> {
         self.failed()?;
         let mut bytes = Vec::with_capacity(gate::HEADER_LEN + payload.len());
         gate::encode(frame, payload, &mut bytes);
         if self.stream.write_all(&bytes).is_err() {
-            self.ended = Some(self.gone());
+            self.ended = Some(self.ending());
             self.failed()?;
         }
         Ok(())
@@ -302,5 +304,40 @@ fn unreachable(instance: &str, socket: &std::path::Path, error: std::io::Error) 
     ClientError::NoDaemon {
         instance: instance.to_owned(),
         detail: format!("{} takes no connection: {error}", socket.display()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A link over one end of a socket pair whose other end is closed.
+    fn orphaned() -> GateLink {
+        let (ours, theirs) = UnixStream::pair().unwrap();
+        drop(theirs);
+        GateLink {
+            stream: ours,
+            decoder: Decoder::default(),
+            access: Access::Command,
+            statuses: VecDeque::new(),
+            replies: VecDeque::new(),
+            telemetry: VecDeque::new(),
+            events: VecDeque::new(),
+            config: None,
+            ended: None,
+            socket: PathBuf::from("/nonexistent/hand.command"),
+            instance: "hand".into(),
+        }
+    }
+
+    #[test]
+    fn a_send_to_a_gone_daemon_is_an_error_not_a_sigpipe() {
+        // SIGPIPE as fingerctl has it: a write that raised it would end this test binary.
+        // SAFETY: setting a signal's disposition to its default.
+        unsafe { nix::sys::signal::signal(nix::sys::signal::Signal::SIGPIPE, nix::sys::signal::SigHandler::SigDfl) }
+            .unwrap();
+        let mut link = orphaned();
+        assert!(matches!(link.watch_telemetry(), Err(ClientError::DaemonGone { .. })));
+        assert!(matches!(link.status(Duration::from_millis(10)), Err(ClientError::DaemonGone { .. })));
     }
 }

@@ -121,6 +121,15 @@ impl Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(cli.command, None | Some(Command::Run { .. })) {
+        // A closed pipe (`fingerd simulate … | head -1`) ends a command quietly, as it does any
+        // Unix tool, instead of failing a print; the daemon keeps SIGPIPE ignored, as a gate
+        // client that closes its socket must cost it a write error only.
+        // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+        let _ = unsafe {
+            nix::sys::signal::signal(nix::sys::signal::Signal::SIGPIPE, nix::sys::signal::SigHandler::SigDfl)
+        };
+    }
     softfinger_shared::logging::init(softfinger_shared::logging::DAEMON_DEFAULT);
     let result =
         match cli.command.unwrap_or(Command::Run { config: None, instance: None, scenario: None, finger: None }) {
