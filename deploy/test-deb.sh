@@ -43,16 +43,7 @@ arm64=aarch64-unknown-linux-gnu
 # What the package installs that the checks look at: the conffile, and the link that enables the unit.
 conffile=/etc/softfinger/hand.toml
 enabled_link=/etc/systemd/system/multi-user.target.wants/fingerd.service
-passed=0 failed=0
-check() { # check NAME COMMAND...: one line per check; a failure also shows the end of what it printed
-  local output
-  if output=$("${@:2}" 2>&1); then
-    echo "PASS  $1"; passed=$((passed + 1))
-  else
-    echo "FAIL  $1"; failed=$((failed + 1))
-    [ -z "$output" ] || tail -n 5 <<<"$output" | sed 's/^/      /'
-  fi
-}
+source tests/check.sh
 
 install_tool
 compile() { # compile [--target TARGET]: the package's binaries, unless --no-build
@@ -175,5 +166,4 @@ if [ -n "$arm64_root" ]; then
   installs arm64 "$arm64_deb"
 fi
 
-echo "$passed passed, $failed failed"
-[ "$failed" = 0 ]
+checks_done

@@ -59,7 +59,12 @@ impl GateLink {
             },
             Err(e) => return Err(unreachable(instance, &command, e)),
         };
-        Ok(Some(Self {
+        Ok(Some(Self::over(stream, access, socket, instance)))
+    }
+
+    /// A link over a connected stream, nothing received yet.
+    fn over(stream: UnixStream, access: Access, socket: PathBuf, instance: &str) -> Self {
+        Self {
             stream,
             decoder: Decoder::default(),
             access,
@@ -71,7 +76,7 @@ impl GateLink {
             ended: None,
             socket,
             instance: instance.to_owned(),
-        }))
+        }
     }
 
     /// Another connection to the same socket (for a telemetry stream, or events).
@@ -315,19 +320,7 @@ mod tests {
     fn orphaned() -> GateLink {
         let (ours, theirs) = UnixStream::pair().unwrap();
         drop(theirs);
-        GateLink {
-            stream: ours,
-            decoder: Decoder::default(),
-            access: Access::Command,
-            statuses: VecDeque::new(),
-            replies: VecDeque::new(),
-            telemetry: VecDeque::new(),
-            events: VecDeque::new(),
-            config: None,
-            ended: None,
-            socket: PathBuf::from("/nonexistent/hand.command"),
-            instance: "hand".into(),
-        }
+        GateLink::over(ours, Access::Command, PathBuf::from("/nonexistent/hand.command"), "hand")
     }
 
     #[test]

@@ -15,16 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 [ "$(id -u)" = 0 ] || { echo "tests/access/run.sh: run as root (it makes users)" >&2; exit 2; }
-passed=0 failed=0
-check() { # check NAME COMMAND...: one line per check; a failure shows the end of what it printed
-  local output
-  if output=$("${@:2}" 2>&1); then
-    echo "PASS  $1"; passed=$((passed + 1))
-  else
-    echo "FAIL  $1"; failed=$((failed + 1))
-    [ -z "$output" ] || tail -n 5 <<<"$output" | sed 's/^/      /'
-  fi
-}
+source tests/check.sh
 # says EXIT TEXT COMMAND...: the command exits EXIT and prints TEXT.
 says() {
   local out status=0
@@ -177,5 +168,4 @@ check "an outsider is refused" says 7 "join group softfinger" ctl sfacc-outsider
 stop
 check "after SIGTERM no file of the instance is left in /dev/shm" test -z "$(instance_files)"
 
-echo "$passed passed, $failed failed"
-[ "$failed" = 0 ]
+checks_done
