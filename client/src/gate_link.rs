@@ -264,7 +264,7 @@ impl GateLink {
     fn failed(&mut self) -> Result<(), ClientError> {
         match &self.ended {
             None => Ok(()),
-            Some(ended) => Err(same(ended)),
+            Some(ended) => Err(same(ended, &self.instance)),
         }
     }
 
@@ -284,14 +284,15 @@ impl GateLink {
 }
 
 /// The error a connection ended with, once more (the ends a connection has are plain values).
-fn same(ended: &ClientError) -> ClientError {
+fn same(ended: &ClientError, instance: &str) -> ClientError {
     match ended {
         ClientError::DaemonGone { instance } => ClientError::DaemonGone { instance: instance.clone() },
         ClientError::DaemonRestarted { instance } => ClientError::DaemonRestarted { instance: instance.clone() },
         ClientError::Limit { what, limit, instance } => {
             ClientError::Limit { what, limit: *limit, instance: instance.clone() }
         }
-        other => ClientError::Gate { instance: String::new(), why: other.to_string() },
+        ClientError::Gate { why, .. } => ClientError::Gate { instance: instance.to_owned(), why: why.clone() },
+        other => ClientError::Gate { instance: instance.to_owned(), why: other.to_string() },
     }
 }
 

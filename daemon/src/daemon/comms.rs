@@ -4,8 +4,9 @@
 //! each verdict reaches only its client); on the interval it also runs the core's tick (lapsed
 //! leases, the loop's telemetry, faults, owners), refuses protocol-1 setpoints, publishes the status
 //! (ten times a second, the latest kept for late subscribers) and removes what dead clients left.
-//! Nothing on the command path sleeps. The daemon creates every service with explicit QoS; clients
-//! open them.
+//! On every wake it also serves the gate (`gate`): other users' connections, their setpoints judged
+//! by the same core, the status, telemetry and events copied to them. Nothing on the command path
+//! sleeps. The daemon creates every service with explicit QoS; clients open them.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
