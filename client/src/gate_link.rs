@@ -250,9 +250,11 @@ impl GateLink {
                 let instance = self.instance.clone();
                 self.ended = Some(match payload.first().copied() {
                     Some(closed::SHUTDOWN) => ClientError::DaemonGone { instance },
-                    Some(closed::LIMIT) => {
-                        ClientError::Limit { what: "gate connections", limit: gate::MAX_CONNECTIONS, instance }
-                    }
+                    Some(closed::LIMIT) => ClientError::Limit {
+                        what: "gate connections on one socket",
+                        limit: gate::MAX_CONNECTIONS,
+                        instance,
+                    },
                     _ => ClientError::Gate { instance, why },
                 });
             }

@@ -21,7 +21,8 @@ pub const SOCKET_DIR_ENV: &str = "SOFTFINGER_SOCKET_DIR";
 pub const COMMAND_GROUP: &str = "softfinger";
 /// The group whose members may watch a hand.
 pub const WATCH_GROUP: &str = "softfinger-watch";
-/// Most connections the gate serves at once, both sockets together.
+/// Most connections the gate serves at once on each socket: watchers cannot take the command
+/// socket's, so that a commander (root's vent above all) always finds room.
 pub const MAX_CONNECTIONS: usize = 32;
 /// Most bytes waiting to be sent to one connection: a client that reads no more loses telemetry
 /// once half of it is taken, and is closed when even its status and verdicts no longer fit.
@@ -89,7 +90,7 @@ pub mod kind {
 pub mod closed {
     /// The client sent what is not a frame a client sends.
     pub const PROTOCOL: u8 = 1;
-    /// The gate serves `MAX_CONNECTIONS` already.
+    /// The gate serves `MAX_CONNECTIONS` on that socket already.
     pub const LIMIT: u8 = 2;
     /// The daemon is stopping.
     pub const SHUTDOWN: u8 = 3;

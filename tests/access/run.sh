@@ -129,6 +129,19 @@ check "an outsider is refused, the groups named" \
 check "an outsider cannot vent" says 7 "permission denied" ctl sfacc-outsider vent --all
 check "an outsider, from Python, is told the groups" says 0 "not a member" py sfacc-outsider
 check "root may always vent" ctl root vent --all
+# 32 idle watchers (the most a socket serves) hold every watch connection.
+as sfacc-watcher "$work/venv/bin/python" -c "
+import socket, sys, time
+held = [socket.socket(socket.AF_UNIX) for _ in range(32)]
+for s in held: s.connect(sys.argv[1])
+print('holding', flush=True); time.sleep(30)" "$sockets/$instance.watch" > "$work/holders.out" 2>&1 &
+holders=$!
+for _ in $(seq 100); do grep -q holding "$work/holders.out" 2>/dev/null && break; sleep 0.05; done
+sleep 0.1
+check "with every watch connection held, another watcher is told the limit" \
+  says 8 "too many gate connections on one socket" ctl sfacc-watcher status
+check "with every watch connection held, a commander still vents" ctl sfacc-commander vent --all
+kill "$holders" 2>/dev/null; wait "$holders" 2>/dev/null || true
 check "the service user itself reads the status (iceoryx2)" ctl sfacc-daemon status
 check "still nothing writable by others" nothing_writable_by_others
 counter=$(instance_files -name '*_node.*.global_mgmt' -printf '%f\n' | head -1)

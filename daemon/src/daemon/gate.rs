@@ -215,8 +215,9 @@ impl Gate {
                     telemetry: false,
                     closing: false,
                 };
-                if self.connections.len() >= MAX_CONNECTIONS {
-                    connection.close(closed::LIMIT, &format!("the gate serves {MAX_CONNECTIONS} connections at most"));
+                if self.connections.iter().filter(|c| c.access == listening.access).count() >= MAX_CONNECTIONS {
+                    let why = format!("the gate serves {MAX_CONNECTIONS} connections at most on each socket");
+                    connection.close(closed::LIMIT, &why);
                     connection.flush();
                     continue;
                 }
@@ -521,7 +522,7 @@ mod tests {
     }
 
     #[test]
-    fn a_connection_beyond_the_limit_is_told_so_and_closed() {
+    fn a_connection_beyond_the_limit_is_told_so_and_closed_and_watchers_leave_commanders_room() {
         let dir = tempfile::tempdir().unwrap();
         let (mut gate, _) = Gate::open(dir.path(), "hand").unwrap();
         let path = gate::socket_path(dir.path(), "hand", Access::Watch);
@@ -536,6 +537,10 @@ mod tests {
         assert_eq!(last.len(), 1);
         assert_eq!((last[0].0, last[0].1[0]), (kind::CLOSED, closed::LIMIT));
         assert!(frames(&mut clients[0]).is_empty(), "the others stay, sent nothing yet");
+        let mut commander = UnixStream::connect(gate::socket_path(dir.path(), "hand", Access::Command)).unwrap();
+        gate.take_setpoints(5, "");
+        assert_eq!(gate.connections.len(), MAX_CONNECTIONS + 1, "the command socket has room of its own");
+        assert!(frames(&mut commander).is_empty(), "and is not closed");
     }
 
     #[test]
