@@ -6,14 +6,7 @@
 use crate::{ClientError, Status, Telemetry, event, setpoint_kind};
 use serde_json::json;
 
-/// Topic names: one telemetry channel per finger, then the hand's.
-pub const LOOP_TOPIC: &str = "/softfinger/loop";
-pub const STATUS_TOPIC: &str = "/softfinger/status";
-pub const EVENTS_TOPIC: &str = "/softfinger/events";
-
-pub fn finger_topic(finger: &str) -> String {
-    format!("/softfinger/{finger}/telemetry")
-}
+pub use softfinger_shared::topic::{EVENTS_TOPIC, LOOP_TOPIC, STATUS_TOPIC, finger_topic};
 
 fn number() -> serde_json::Value {
     json!({ "type": ["number", "null"] })

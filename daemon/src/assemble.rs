@@ -166,6 +166,14 @@ impl PlantConfig {
 }
 
 impl FingerConfig {
+    /// The bending the controller believes of this finger (`[finger.model]`).
+    pub fn dynamics(&self) -> FingerDynamics {
+        FingerDynamics {
+            natural_frequency: 2.0 * std::f64::consts::PI * self.model.natural_hz,
+            damping: self.model.damping,
+        }
+    }
+
     /// The controller of this finger for a loop period, a law and a supply pressure (kPa gauge).
     pub fn controller(&self, period_s: f64, law: ControllerKind, supply_kpa: f64) -> FingerController {
         let m = &self.model;
@@ -177,8 +185,7 @@ impl FingerConfig {
         };
         let valves = ValvePair { inlet, outlet, supply_pa: kpa_to_pa(supply_kpa), temperature_k: m.gas_temperature_k };
         let b_hat = m.polytropic_k * AIR_GAS_CONSTANT * m.gas_temperature_k / ml_to_m3(m.volume_ml);
-        let finger =
-            FingerDynamics { natural_frequency: 2.0 * std::f64::consts::PI * m.natural_hz, damping: m.damping };
+        let finger = self.dynamics();
         let max_pressure_pa = kpa_to_pa(self.limits.max_pressure_kpa.min(supply_kpa));
         let shaper_params = ShaperParams {
             flow_margin: g.flow_margin,

@@ -9,7 +9,8 @@
 //! - [`sim`]: the plant-in-the-loop backend, scenarios, the offline simulator and its metrics.
 //! - [`config`]: the configuration file; [`calibrate`]: fitting a finger's angle map;
 //!   [`calibrate_angle`]: the procedure that measures it on the rig; [`commission`]: identifying a
-//!   finger's valves and chamber on its backend.
+//!   finger's valves and chamber on its backend; [`fit_dynamics`]: fitting its bending to a
+//!   measured angle.
 
 pub mod assemble;
 pub mod calibrate;
@@ -18,6 +19,7 @@ pub mod commission;
 pub mod config;
 pub mod control;
 pub mod daemon;
+pub mod fit_dynamics;
 pub mod hw;
 pub mod interface;
 pub mod model;

@@ -78,6 +78,28 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Fit the finger's bending, `natural_hz` and `damping` of `[finger.model]`, to a recording of
+    /// its steps and its angle measured over the same time by a camera or an IMU (on a clock of its
+    /// own: the offset is fitted too); write a copy of the configuration with them and print one
+    /// JSON line last (docs/bring-up.md, "The finger's dynamics").
+    FitDynamics {
+        /// The recording: `fingerctl record`'s CSV or MCAP, or `fingerd simulate`'s CSV.
+        #[arg(long)]
+        record: PathBuf,
+        /// The measured angle: a CSV with columns `t_s` and `angle_deg`, at 60 Hz or more.
+        #[arg(long)]
+        angles: PathBuf,
+        /// The finger's configuration (its angle map, and the copy written) [default: the built-in
+        /// config/sim.toml].
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Finger of the configuration and of the recording [default: the configuration's first].
+        #[arg(long)]
+        finger: Option<String>,
+        /// Where to write the configuration with the fitted values (TOML).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Fit θ = μ1·p² + μ2·p to a table with header `pressure_mpa,angle_deg`.
     Calibrate {
         /// The calibration table (CSV).
@@ -141,6 +163,9 @@ fn main() -> ExitCode {
             }
             Command::Commission { config, finger, seed, out } => {
                 commission(config.as_deref(), finger.as_deref(), seed, &out)
+            }
+            Command::FitDynamics { record, angles, config, finger, out } => {
+                fit_dynamics(&record, &angles, config.as_deref(), finger.as_deref(), &out)
             }
             Command::Calibrate { table } => calibrate_table(&table),
             Command::Clean { instance, owner } => clean(instance, &owner),
@@ -228,20 +253,8 @@ fn simulate(
 
 fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, out: &Path) -> Result<(), Failure> {
     use softfinger::commission;
-    let (text, source_name) = match config_path {
-        Some(path) => (softfinger::toml_input::read_file(path).map_err(Failure::input)?, path.display().to_string()),
-        None => (SIM_CONFIG.to_owned(), "config/sim.toml (built in)".to_owned()),
-    };
-    let config = Config::parse(&text, &source_name).map_err(Failure::input)?;
+    let (text, source_name, config) = config_to_copy(config_path, out)?;
     let finger = config.finger(finger_name).map_err(Failure::input)?;
-    if let Some(path) = config_path
-        && same_file(path, out)
-    {
-        return Err(Failure::Input(format!(
-            "--out {} is the configuration itself: give another path (the original is kept as it is)",
-            out.display()
-        )));
-    }
     let found = match config.hardware.backend {
         softfinger::config::BackendKind::Sim => commission::commission_simulated(&config, finger, seed),
         softfinger::config::BackendKind::Hardware => commission::commission_hardware(&config, finger),
@@ -275,6 +288,84 @@ fn commission(config_path: Option<&Path>, finger_name: Option<&str>, seed: u64, 
         object.insert("finger".into(), finger.name.clone().into());
         object.insert("out".into(), out.display().to_string().into());
     }
+    println!("{json}");
+    Ok(())
+}
+
+/// The text, name and configuration of a configuration to be copied to `out` with some values
+/// changed (`commission`, `fit-dynamics`): the built-in one if none is named; `out` may not be it.
+fn config_to_copy(config_path: Option<&Path>, out: &Path) -> Result<(String, String, Config), Failure> {
+    let (text, source_name) = match config_path {
+        Some(path) => (softfinger::toml_input::read_file(path).map_err(Failure::input)?, path.display().to_string()),
+        None => (SIM_CONFIG.to_owned(), "config/sim.toml (built in)".to_owned()),
+    };
+    let config = Config::parse(&text, &source_name).map_err(Failure::input)?;
+    if let Some(path) = config_path
+        && same_file(path, out)
+    {
+        return Err(Failure::Input(format!(
+            "--out {} is the configuration itself: give another path (the original is kept as it is)",
+            out.display()
+        )));
+    }
+    Ok((text, source_name, config))
+}
+
+fn fit_dynamics(
+    record: &Path,
+    angles: &Path,
+    config_path: Option<&Path>,
+    finger_name: Option<&str>,
+    out: &Path,
+) -> Result<(), Failure> {
+    use softfinger::fit_dynamics::{self, inputs};
+    let (text, source_name, config) = config_to_copy(config_path, out)?;
+    let finger = config.finger(finger_name).map_err(Failure::input)?;
+    for (flag, input) in [("--record", record), ("--angles", angles)] {
+        if same_file(input, out) {
+            return Err(Failure::Input(format!("--out {} is the {flag} file: give another path", out.display())));
+        }
+    }
+    let read = |path: &Path| softfinger::toml_input::read_bytes(path, inputs::MAX_BYTES).map_err(Failure::input);
+    let record_name = record.display().to_string();
+    let pressure = inputs::read_pressure(&read(record)?, &record_name, &finger.name).map_err(Failure::input)?;
+    let angle = inputs::read_angles(&read(angles)?, &angles.display().to_string()).map_err(Failure::input)?;
+    let configured = finger.dynamics();
+    let fitted = fit_dynamics::fit(&finger.angle_map(), &pressure, &angle, configured).map_err(|e| {
+        Failure::Input(format!("finger {:?}, {} and {}: {e}", finger.name, record.display(), angles.display()))
+    })?;
+    let natural_hz = fitted.dynamics.natural_frequency / std::f64::consts::TAU;
+    let damping = fitted.dynamics.damping;
+    let settings = [("natural_hz", format!("{natural_hz:.3}")), ("damping", format!("{damping:.3}"))];
+    let edited = softfinger::config::edit::set_model_keys(&text, &source_name, &finger.name, &settings)
+        .map_err(Failure::input)?;
+    Config::parse(&edited, &out.display().to_string()).map_err(|e| {
+        Failure::Runtime(format!(
+            "the fit (natural_hz {natural_hz:.3}, damping {damping:.3}) is refused: {e}; nothing written"
+        ))
+    })?;
+    std::fs::write(out, edited).map_err(|e| Failure::Runtime(format!("{}: {e}", out.display())))?;
+    println!(
+        "finger {:?}: natural frequency {natural_hz:.2} Hz, damping {damping:.3} (configured {:.2} Hz, {:.3}); \
+         the angles' clock is {:+.4} s behind the recording's; RMS {:.3}° over {} angles; wrote {}",
+        finger.name,
+        configured.natural_frequency / std::f64::consts::TAU,
+        configured.damping,
+        fitted.clock_offset_s,
+        fitted.rmse_deg,
+        fitted.samples,
+        out.display()
+    );
+    let json = serde_json::json!({
+        "natural_hz": natural_hz,
+        "damping": damping,
+        "clock_offset_s": fitted.clock_offset_s,
+        "rmse_deg": fitted.rmse_deg,
+        "finger": finger.name,
+        "samples": fitted.samples,
+        "angle_offset_deg": fitted.angle_offset_deg,
+        "out": out.display().to_string(),
+    });
     println!("{json}");
     Ok(())
 }

@@ -254,3 +254,98 @@ fn a_closed_stdout_ends_a_command_quietly_not_with_a_panic() {
     assert_eq!(out.status.signal(), Some(nix::sys::signal::Signal::SIGPIPE as i32), "{:?}: {stderr}", out.status);
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// `simulate`'s CSV of steps on a finger that bends at 9.6 Hz (its model says 12), and its true
+/// angle as a 60 Hz camera on a clock 0.25 s behind would give it (`t_s,angle_deg`).
+fn steps_and_camera(dir: &Path) -> (String, String) {
+    let config = "# a softer finger than the model\n[plant]\nfinger_natural_hz = 9.6\n\n[[finger]]\nname = \"index\"\n";
+    std::fs::write(dir.join("hand.toml"), config).unwrap();
+    let scenario = "name = \"steps\"\nduration_s = 4.0\n[[setpoint]]\nat_s = 0.0\nangle_deg = 0.0\n\
+                    [[setpoint]]\nat_s = 0.5\nangle_deg = 50.0\n[[setpoint]]\nat_s = 1.5\nangle_deg = 15.0\n\
+                    [[setpoint]]\nat_s = 2.5\nangle_deg = 60.0\n";
+    std::fs::write(dir.join("steps.toml"), scenario).unwrap();
+    let out = fingerd(&["simulate", "--scenario", "steps.toml", "--config", "hand.toml", "--out", "."], dir);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("steps.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (t, theta) =
+        (header.iter().position(|&h| h == "t_s").unwrap(), header.iter().position(|&h| h == "theta_deg").unwrap());
+    let mut camera = String::from("t_s,angle_deg\n");
+    for (k, line) in lines.enumerate().filter(|(k, _)| k % 83 == 0) {
+        let fields: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        assert!((fields[t] - k as f64 * 2e-4).abs() < 1e-9);
+        camera += &format!("{},{}\n", fields[t] - 0.25, fields[theta]);
+    }
+    std::fs::write(dir.join("camera.csv"), &camera).unwrap();
+    (config.to_owned(), camera)
+}
+
+#[test]
+fn fit_dynamics_writes_the_fitted_bending_into_a_copy_and_prints_its_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let (config, _) = steps_and_camera(dir.path());
+    let args = ["fit-dynamics", "--record", "steps.csv", "--angles", "camera.csv", "--config", "hand.toml"];
+    let out = fingerd(&[&args[..], &["--out", "fitted.toml"]].concat(), dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let fit = last_json(&out);
+    for key in ["natural_hz", "damping", "clock_offset_s", "rmse_deg", "finger", "samples", "out", "angle_offset_deg"] {
+        assert!(fit.get(key).is_some(), "no {key:?} in {fit}");
+    }
+    let natural_hz = fit["natural_hz"].as_f64().unwrap();
+    assert!((natural_hz / 9.6 - 1.0).abs() < 0.05, "{fit}");
+    assert!((fit["damping"].as_f64().unwrap() - 0.4).abs() < 0.03, "{fit}");
+    // A camera frame every 83 periods of 0.2 ms: its times are the recording's to 1 µs.
+    assert!((fit["clock_offset_s"].as_f64().unwrap() - 0.25).abs() < 1e-3, "{fit}");
+    let written = std::fs::read_to_string(dir.path().join("fitted.toml")).unwrap();
+    assert!(written.starts_with(&config[..config.len() - 1]), "the user's file is kept: {written}");
+    assert!(written.contains(&format!("natural_hz = {natural_hz:.3}")), "{written}");
+    assert_eq!(std::fs::read_to_string(dir.path().join("hand.toml")).unwrap(), config, "the original is left alone");
+    let check = fingerd(&["check-config", "fitted.toml"], dir.path());
+    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
+}
+
+#[test]
+fn fit_dynamics_refuses_bad_inputs_by_name_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, camera) = steps_and_camera(dir.path());
+    let slow: String = camera.lines().enumerate().filter(|(k, _)| k % 2 == 0).map(|(_, l)| format!("{l}\n")).collect();
+    std::fs::write(dir.path().join("slow.csv"), slow).unwrap();
+    std::fs::write(dir.path().join("columns.csv"), "time,angle\n0,1\n").unwrap();
+    std::fs::write(dir.path().join("still.csv"), "t_s,angle_deg\n0,1\n0.01,1\n").unwrap();
+    let fit = |record: &str, angles: &str, finger: &str, out: &str| {
+        let out = fingerd(
+            &[
+                "fit-dynamics",
+                "--record",
+                record,
+                "--angles",
+                angles,
+                "--config",
+                "hand.toml",
+                "--finger",
+                finger,
+                "--out",
+                out,
+            ],
+            dir.path(),
+        );
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    for (record, angles, finger, out, words) in [
+        ("steps.csv", "slow.csv", "index", "o.toml", "the measured angle comes at 30.1 Hz"),
+        ("steps.csv", "columns.csv", "index", "o.toml", "columns.csv:1: no column \"t_s\" (columns: time,angle)"),
+        ("steps.csv", "still.csv", "index", "o.toml", "the measured angle holds 2 samples"),
+        ("steps.csv", "camera.csv", "thumb", "o.toml", "no finger named \"thumb\""),
+        ("missing.csv", "camera.csv", "index", "o.toml", "missing.csv"),
+        ("steps.csv", "camera.csv", "index", "hand.toml", "is the configuration itself"),
+        ("steps.csv", "camera.csv", "index", "camera.csv", "is the --angles file"),
+        ("hand.toml", "camera.csv", "index", "o.toml", "hand.toml:1: no column \"t_s\""),
+    ] {
+        let (code, stderr) = fit(record, angles, finger, out);
+        assert_eq!(code, Some(2), "{record} {angles} {finger} {out}: {stderr}");
+        assert!(stderr.contains(words), "{record} {angles} {finger} {out}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    assert!(!dir.path().join("o.toml").exists(), "a refused fit writes nothing");
+}

@@ -8,7 +8,7 @@ const LAYERS: &[&[&str]] = &[
     &["units", "toml_input"],
     &["interface"],
     &["model"],
-    &["control", "calibrate", "calibrate_angle"],
+    &["control", "calibrate", "calibrate_angle", "fit_dynamics"],
     &["rt"],
     &["sim::plant", "hw"],
     &["config"],

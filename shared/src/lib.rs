@@ -514,6 +514,18 @@ pub mod service {
     pub const DAEMON_NODE: &str = "fingerd";
 }
 
+/// The topics under which the bridges and `fingerctl record`'s MCAP carry the hand as JSON: one
+/// telemetry channel per finger, then the hand's.
+pub mod topic {
+    pub const LOOP_TOPIC: &str = "/softfinger/loop";
+    pub const STATUS_TOPIC: &str = "/softfinger/status";
+    pub const EVENTS_TOPIC: &str = "/softfinger/events";
+
+    pub fn finger_topic(finger: &str) -> String {
+        format!("/softfinger/{finger}/telemetry")
+    }
+}
+
 /// The limits of the daemon's services (their QoS, `docs/ipc.md`): the daemon creates its services
 /// with them, and a client that meets one names it.
 pub mod limits {

@@ -354,6 +354,71 @@ fn a_recording_stopped_by_sigint_or_sigterm_closes_its_file_whole() {
     assert!(daemon.wait().unwrap().success());
 }
 
+/// The angle a 60 Hz camera on a clock `behind_s` behind would see of `finger`: the recording's
+/// true angle, between its rows.
+fn camera_of(rows: &[csv::StringRecord], finger: &str, behind_s: f64) -> softfinger::fit_dynamics::Series {
+    let samples: Vec<(f64, f64)> =
+        rows.iter().filter(|r| &r[0] == finger).map(|r| (r[1].parse().unwrap(), r[15].parse().unwrap())).collect();
+    let mut camera = softfinger::fit_dynamics::Series::default();
+    let mut frame_s = samples[0].0;
+    for pair in samples.windows(2) {
+        let ((t0, a0), (t1, a1)) = (pair[0], pair[1]);
+        while frame_s < t1 {
+            let angle_deg: f64 = a0 + (a1 - a0) * (frame_s - t0) / (t1 - t0);
+            camera.push(frame_s - behind_s, angle_deg.to_radians()).unwrap();
+            frame_s += 1.0 / 60.0;
+        }
+    }
+    camera
+}
+
+#[test]
+fn a_recording_of_steps_as_csv_and_as_mcap_feeds_the_fit_of_the_fingers_dynamics() {
+    use softfinger::fit_dynamics::{self, inputs};
+    let instance = softfinger_testkit::unique_instance("fit");
+    let scratch = softfinger_testkit::scratch();
+    let (csv, mcap) = (scratch.path().join("steps.csv"), scratch.path().join("steps.mcap"));
+    let mut daemon = start_daemon(&instance);
+    let recorders: Vec<Child> = [&csv, &mcap]
+        .iter()
+        .map(|out| spawn(&instance, &["record", "--duration-s", "4.5", "--out", out.to_str().unwrap()]))
+        .collect();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while [&csv, &mcap].iter().any(|out| std::fs::metadata(out).map_or(0, |m| m.len()) < 16 * 1024) {
+        assert!(Instant::now() < deadline, "the recordings wrote nothing");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let steps = fingerctl(&instance, &["step", "index", "0,40,10,60,0", "--dwell-s", "0.7"]);
+    assert!(steps.status.success(), "{}", text(&steps.stderr));
+    for recorder in recorders {
+        let (out, _) = ended(recorder, Instant::now(), Duration::from_secs(10));
+        assert!(out.status.success(), "{}", text(&out.stderr));
+    }
+    let config = Config::parse(SIM_CONFIG, "sim.toml").unwrap();
+    let finger = config.finger(Some("index")).unwrap();
+    let camera = camera_of(&csv_rows(&csv), "index", 0.3);
+    for path in [&csv, &mcap] {
+        let name = path.display().to_string();
+        let pressure = inputs::read_pressure(&std::fs::read(path).unwrap(), &name, "index").unwrap();
+        let fitted = fit_dynamics::fit(&finger.angle_map(), &pressure, &camera, finger.dynamics())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let hz = fitted.dynamics.natural_frequency / std::f64::consts::TAU;
+        // Wall time: the telemetry's clock is the loop's wake-ups, the plant's the loop's periods.
+        println!(
+            "{name}: {} samples; {hz:.3} Hz, ζ {:.3}, clock {:+.4} s, RMS {:.3}° over {} (the plant: 12 Hz, 0.4)",
+            pressure.len(),
+            fitted.dynamics.damping,
+            fitted.clock_offset_s,
+            fitted.rmse_deg,
+            fitted.samples
+        );
+        assert!((hz / 12.0 - 1.0).abs() < 0.15, "{name}: {fitted:?}");
+        assert!((fitted.dynamics.damping - 0.4).abs() < 0.1, "{name}: {fitted:?}");
+    }
+    signal(&daemon, Signal::SIGTERM);
+    assert!(daemon.wait().unwrap().success());
+}
+
 #[test]
 fn one_shot_commands_work_with_every_status_and_telemetry_slot_taken() {
     use softfinger_shared::limits::MAX_SUBSCRIBERS;

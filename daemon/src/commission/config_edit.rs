@@ -1,34 +1,12 @@
-//! Writes what commissioning found into a copy of the configuration: the finger's `[finger.model]`
-//! keys are set (added where missing), everything else — comments, layout, other fingers — stays
-//! as the user wrote it.
-
-use toml_edit::{DocumentMut, Item, Table, value};
+//! What commissioning found, as the `[finger.model]` keys of a copy of the configuration
+//! (`config::edit`: comments, layout and other fingers kept).
 
 use crate::commission::Identified;
-
-/// Why the configuration could not be edited.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum EditError {
-    #[error("{source_name}: not TOML: {message}")]
-    Parse { source_name: String, message: String },
-    #[error("{source_name}: no [[finger]] named {finger:?}")]
-    NoFinger { source_name: String, finger: String },
-}
+pub use crate::config::edit::EditError;
+use crate::config::edit::set_model_keys;
 
 /// `source` with finger `finger`'s model set to `found`.
 pub fn with_model(source: &str, source_name: &str, finger: &str, found: &Identified) -> Result<String, EditError> {
-    let mut document: DocumentMut = source.parse().map_err(|e: toml_edit::TomlError| EditError::Parse {
-        source_name: source_name.to_owned(),
-        message: e.to_string(),
-    })?;
-    let no_finger = || EditError::NoFinger { source_name: source_name.to_owned(), finger: finger.to_owned() };
-    let fingers = document.get_mut("finger").and_then(Item::as_array_of_tables_mut).ok_or_else(no_finger)?;
-    let entry =
-        fingers.iter_mut().find(|t| t.get("name").and_then(Item::as_str) == Some(finger)).ok_or_else(no_finger)?;
-    if !entry.contains_key("model") {
-        entry.insert("model", Item::Table(Table::new()));
-    }
-    let model = entry["model"].as_table_like_mut().ok_or_else(no_finger)?;
     // Conductances in scientific notation (as the configuration writes them), the rest to 3 decimals.
     let settings = [
         ("valve_conductance", format!("{:.4e}", found.valve_conductance)),
@@ -38,23 +16,7 @@ pub fn with_model(source: &str, source_name: &str, finger: &str, found: &Identif
         ("valve_delay_ms", format!("{:.3}", found.valve_delay_ms)),
         ("valve_min_on_ms", format!("{:.3}", found.valve_min_on_ms)),
     ];
-    for (key, number) in settings {
-        let mut number: toml_edit::Value = number.parse().expect("a formatted float is a TOML value");
-        match model.get_mut(key) {
-            // Replacing the value keeps the key, and with it the comments above it; the value's
-            // own decoration (a comment after it) is carried over.
-            Some(item) => {
-                if let Some(old) = item.as_value() {
-                    *number.decor_mut() = old.decor().clone();
-                }
-                *item = value(number);
-            }
-            None => {
-                model.insert(key, value(number));
-            }
-        }
-    }
-    Ok(document.to_string())
+    set_model_keys(source, source_name, finger, &settings)
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! The configuration file: its schema (every key documented in `config/README.md`), parsing with
 //! unknown keys refused, and validation that names the offending key and its line.
 
+pub mod edit;
 mod finger_defaults;
 mod hardware;
 mod plant;

@@ -79,6 +79,17 @@ pub const MAX_INPUT_BYTES: u64 = 1 << 20;
 /// regular file (a FIFO, a device, a folder) or holds more than `MAX_INPUT_BYTES` is refused
 /// before it is read.
 pub fn read_file(path: &std::path::Path) -> Result<String, InputError> {
+    let bytes = read_bytes(path, MAX_INPUT_BYTES)?;
+    String::from_utf8(bytes).map_err(|e| InputError {
+        source_name: path.display().to_string(),
+        key: "(file)".to_owned(),
+        line: None,
+        message: format!("is not UTF-8 text: {e}"),
+    })
+}
+
+/// Reads a file of at most `max_bytes`, as `read_file` does (a FIFO, a device or a folder refused).
+pub fn read_bytes(path: &std::path::Path, max_bytes: u64) -> Result<Vec<u8>, InputError> {
     use std::io::Read;
     let refused = |message: String| InputError {
         source_name: path.display().to_string(),
@@ -90,18 +101,17 @@ pub fn read_file(path: &std::path::Path) -> Result<String, InputError> {
     if !metadata.is_file() {
         return Err(refused("is not a regular file (a FIFO, a device or a folder): give a file".to_owned()));
     }
-    let too_big =
-        |bytes: u64| refused(format!("holds {bytes} bytes or more; an input file may hold {MAX_INPUT_BYTES}"));
-    if metadata.len() > MAX_INPUT_BYTES {
+    let too_big = |bytes: u64| refused(format!("holds {bytes} bytes or more; an input file may hold {max_bytes}"));
+    if metadata.len() > max_bytes {
         return Err(too_big(metadata.len()));
     }
     let file = std::fs::File::open(path).map_err(|e| refused(format!("cannot read: {e}")))?;
-    let mut text = String::new();
-    file.take(MAX_INPUT_BYTES + 1).read_to_string(&mut text).map_err(|e| refused(format!("cannot read: {e}")))?;
-    if text.len() as u64 > MAX_INPUT_BYTES {
-        return Err(too_big(text.len() as u64));
+    let mut bytes = Vec::new();
+    file.take(max_bytes + 1).read_to_end(&mut bytes).map_err(|e| refused(format!("cannot read: {e}")))?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(too_big(bytes.len() as u64));
     }
-    Ok(text)
+    Ok(bytes)
 }
 
 /// The first key written as an array where the parsed input has a table: serde takes a struct
