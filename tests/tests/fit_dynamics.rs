@@ -56,7 +56,7 @@ fn record(plant: &Config, seed: u64) -> (Series, Series) {
     (pressure, angle)
 }
 
-/// The sine's RMS error on `plant` with the controller's model of `controller`.
+/// The sine's RMS error on `plant` with `model` as the controller's `[finger.model]`, over seeds 1–3.
 fn sine_rms_deg(plant: &Config, model: &softfinger::config::ModelConfig) -> f64 {
     let mut config = plant.clone();
     config.fingers[0].model = model.clone();

@@ -72,8 +72,7 @@ impl Series {
     }
 
     fn value_span(&self) -> f64 {
-        let (low, high) = self.value.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
-        high - low
+        span(&self.value)
     }
 
     /// The value at `t_s`, linear between samples (`t_s` within the span).
@@ -267,9 +266,7 @@ impl<'a> Problem<'a> {
     }
 
     fn static_span(&self) -> f64 {
-        let (low, high) =
-            self.static_angle.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
-        high - low
+        span(&self.static_angle)
     }
 
     /// The model's angle on the grid, from rest on the first static angle (classic Runge–Kutta, the
@@ -344,6 +341,12 @@ impl<'a> Problem<'a> {
         }
         (sum / n, sum_sq / n)
     }
+}
+
+/// The highest value less the lowest.
+fn span(values: &[f64]) -> f64 {
+    let (low, high) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    high - low
 }
 
 /// The least of `f` over `range` by nested grids of `points` points, `levels` deep: (x, f(x)).
